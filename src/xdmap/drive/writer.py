@@ -1,0 +1,70 @@
+"""Writes a raw drive folder atomically: it appears under its final name only once complete
+and valid, so a failed or interrupted writer leaves nothing half-written behind."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import pandas as pd
+
+from xdmap import io
+from xdmap.drive import format as fmt
+from xdmap.drive.validate import validate_drive
+from xdmap.geometry import se3
+
+
+def poses_table(times: np.ndarray, T: np.ndarray) -> pd.DataFrame:
+    """Pose table (t, x, y, z, qx, qy, qz, qw) from [N] times and [N,4,4] transforms."""
+    xyz, q = se3.to_xyz_quat(T)
+    return pd.DataFrame({"t": np.asarray(times, np.float64), "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
+                         "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]})
+
+
+class DriveWriter:
+    """Usage::
+
+        with DriveWriter.create(path, meta) as w:
+            w.add_frame(frame, t, scan, image)
+            ...
+            w.write_table("gnss.parquet", gnss)
+    """
+
+    def __init__(self, root: Path, meta: fmt.DriveMeta):
+        self.root, self.meta = root, meta
+        self._frames: list[dict] = []
+        for sub in ("lidar", "camera"):
+            (root / sub).mkdir(parents=True, exist_ok=True)
+
+    @classmethod
+    @contextlib.contextmanager
+    def create(cls, path: str | Path, meta: fmt.DriveMeta) -> Iterator["DriveWriter"]:
+        with io.atomic_dir(path) as tmp:
+            writer = cls(tmp, meta)
+            yield writer
+            writer._finish()
+
+    def add_frame(self, frame: int, t: float, scan: fmt.Scan, image: np.ndarray) -> None:
+        io.save_npz(self.root / fmt.lidar_file(frame), **scan.arrays())
+        io.save_png(self.root / fmt.camera_file(frame), image)
+        self._frames.append({"frame": frame, "t": t, "lidar": fmt.lidar_file(frame), "camera": fmt.camera_file(frame)})
+
+    def add_truth_frame(self, frame: int, semantic: np.ndarray, instance: np.ndarray, obj: np.ndarray,
+                        camera_ids: np.ndarray) -> None:
+        io.save_npz(self.root / "truth" / "points" / f"{frame:06d}.npz", semantic=semantic, instance=instance, object=obj)
+        label = (instance.astype(np.uint32) << 16) | semantic.astype(np.uint32)
+        with io.atomic_path(self.root / "truth" / "semantickitti" / f"{frame:06d}.label") as tmp:
+            label.astype("<u4").tofile(tmp)
+        io.save_png(self.root / "truth" / "camera_ids" / f"{frame:06d}.png", camera_ids.astype(np.uint16))
+
+    def write_table(self, name: str, table: pd.DataFrame) -> None:
+        io.save_parquet(self.root / name, table)
+
+    def _finish(self) -> None:
+        frames = pd.DataFrame(self._frames, columns=list(fmt.FRAMES_COLUMNS))
+        frames = frames.astype({"frame": "int64", "t": "float64"}).sort_values("frame", kind="stable")
+        io.save_parquet(self.root / "frames.parquet", frames)
+        io.save_yaml(self.root / "drive.yaml", self.meta.to_yaml())
+        validate_drive(self.root, deep=True)

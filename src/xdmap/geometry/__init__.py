@@ -1,0 +1,1 @@
+"""Geometry core: SE(3) poses, the pinhole camera and the spherical LiDAR model."""
