@@ -77,7 +77,7 @@ def camera_file(frame: int) -> str:
     return f"camera/{frame:06d}.png"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scan:
     """One raw LiDAR sweep; arrays as documented in the module docstring."""
 
@@ -94,7 +94,7 @@ class Scan:
         return {name: getattr(self, name) for name in SCAN_ARRAYS}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DriveMeta:
     """Contents of drive.yaml."""
 

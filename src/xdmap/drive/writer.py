@@ -54,6 +54,8 @@ class DriveWriter:
     def add_truth_frame(self, frame: int, semantic: np.ndarray, instance: np.ndarray, obj: np.ndarray,
                         camera_ids: np.ndarray) -> None:
         io.save_npz(self.root / "truth" / "points" / f"{frame:06d}.npz", semantic=semantic, instance=instance, object=obj)
+        if len(instance) and int(instance.max()) > 0xFFFF:
+            raise ValueError(f"frame {frame}: instance id {int(instance.max())} does not fit the 16 bits of a SemanticKITTI label")
         label = (instance.astype(np.uint32) << 16) | semantic.astype(np.uint32)
         with io.atomic_path(self.root / "truth" / "semantickitti" / f"{frame:06d}.label") as tmp:
             label.astype("<u4").tofile(tmp)

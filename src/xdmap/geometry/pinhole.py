@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PinholeCamera:
     """Intrinsics. K: [3,3] float64; distortion: [5] (k1, k2, p1, p2, k3), zeros = none."""
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SphericalLidar:
     """elevations_deg: [H] float64, strictly decreasing (row 0 highest); columns: W."""
 

@@ -1,0 +1,103 @@
+"""Configuration: validated against workflow/schemas/config.schema.yaml, defaults filled in.
+
+A typo or a wrong type fails at start with a message that names the key path and what was
+expected, e.g. ``config: sensors.lidar.rowz: unknown key (expected one of: columns, ...)``.
+The algorithms never see this tree: each stage has a small factory that unpacks its
+section into typed arguments.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import yaml
+
+SCHEMA_PATH = Path(__file__).resolve().parents[2] / "workflow" / "schemas" / "config.schema.yaml"
+
+
+class ConfigError(ValueError):
+    """The configuration violates its schema or refers to something that does not exist."""
+
+
+def _with_defaults(validator_class: type) -> type:
+    """A validator that fills each missing property with its schema default before descending."""
+    validate_properties = validator_class.VALIDATORS["properties"]
+
+    def set_defaults(validator, properties, instance, schema):
+        if isinstance(instance, dict):
+            for name, sub in properties.items():
+                if "default" in sub and name not in instance:
+                    instance[name] = copy.deepcopy(sub["default"])
+        yield from validate_properties(validator, properties, instance, schema)
+
+    return jsonschema.validators.extend(validator_class, {"properties": set_defaults})
+
+
+def _describe(error: jsonschema.ValidationError) -> str:
+    path = ".".join(str(p) for p in error.absolute_path) or "<top level>"
+    if error.validator == "additionalProperties" and isinstance(error.instance, dict):
+        allowed = sorted(error.schema.get("properties", {}))
+        unknown = sorted(set(error.instance) - set(allowed))
+        keys = ", ".join(f"{path}.{k}" if error.absolute_path else k for k in unknown)
+        return f"{keys}: unknown key (expected one of: {', '.join(allowed)})"
+    if error.validator == "required":
+        return f"{path}: {error.message}"
+    expected = error.schema.get("description")
+    hint = f" ({expected})" if expected and error.validator in ("type", "pattern", "enum") else ""
+    return f"{path}: {error.message}{hint}"
+
+
+def load_schema(path: Path = SCHEMA_PATH) -> dict:
+    return yaml.safe_load(Path(path).read_text())
+
+
+def validate_config(config: dict[str, Any], schema: dict | None = None, source: str = "config") -> dict[str, Any]:
+    """Validate ``config`` in place, filling defaults; raise ConfigError naming the key path.
+
+    Beyond the schema, checks the cross references: sequences name existing cities, test
+    areas name existing cities, route junctions lie on the city grid.
+    """
+    schema = load_schema() if schema is None else schema
+    validator_class = _with_defaults(jsonschema.validators.validator_for(schema))
+    errors = sorted(validator_class(schema).iter_errors(config), key=lambda e: list(map(str, e.absolute_path)))
+    if errors:
+        raise ConfigError(f"{source}: " + "\n  ".join(_describe(e) for e in errors))
+    _check_references(config, source)
+    return config
+
+
+def _check_references(config: dict, source: str) -> None:
+    cities = config["cities"]
+    for name, seq in config["sequences"].items():
+        if seq["city"] not in cities:
+            raise ConfigError(f"{source}: sequences.{name}.city: unknown city '{seq['city']}' (expected one of: {', '.join(cities)})")
+        grid = cities[seq["city"]]["grid"]
+        for k, (i, j) in enumerate(seq["route"]):
+            if i >= grid["nx"] or j >= grid["ny"]:
+                raise ConfigError(
+                    f"{source}: sequences.{name}.route.{k}: junction [{i}, {j}] is off the grid "
+                    f"(expected 0 <= i < {grid['nx']}, 0 <= j < {grid['ny']})"
+                )
+    for k, area in enumerate(config["split"]["test_areas"]):
+        if area["city"] not in cities:
+            raise ConfigError(f"{source}: split.test_areas.{k}.city: unknown city '{area['city']}' (expected one of: {', '.join(cities)})")
+    lidar = config["sensors"]["lidar"]
+    if lidar["elevations_deg"] is None and lidar["fov_up_deg"] <= lidar["fov_down_deg"]:
+        raise ConfigError(f"{source}: sensors.lidar.fov_up_deg: expected > fov_down_deg ({lidar['fov_down_deg']})")
+    if lidar["max_range_m"] <= lidar["min_range_m"]:
+        raise ConfigError(f"{source}: sensors.lidar.max_range_m: expected > min_range_m ({lidar['min_range_m']})")
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read and validate a YAML config file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, found {type(data).__name__}")
+    return validate_config(data, source=str(path))

@@ -1,0 +1,506 @@
+"""Validator of the raw-drive contract (see :mod:`xdmap.drive.format`).
+
+:func:`validate_drive` checks a drive folder and raises :class:`DriveError` on the *first*
+violation, naming the file (relative to the drive folder), the field, what was expected and
+what was found. Nothing is repaired: a drive is either valid as written or rejected.
+
+The per-file checks (:func:`meta_from_yaml`, :func:`check_scan`, :func:`check_arrays`,
+:func:`check_image`) and loaders (:func:`read_yaml`, :func:`read_parquet`, :func:`load_npz`,
+:func:`load_image`) are shared with :class:`xdmap.drive.reader.RawDrive`, which applies the
+same checks lazily, one file at a time.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import yaml
+
+from xdmap import io
+from xdmap.drive import format as fmt
+from xdmap.drive.format import DriveError, DriveMeta, Scan
+from xdmap.geometry import se3
+from xdmap.geometry.pinhole import PinholeCamera
+from xdmap.geometry.spherical import SphericalLidar
+
+WHOLE_FILE = "<file>"  # the field of errors about a file as a whole (missing, unreadable)
+RIGID_EXPECTED = "a rigid 4x4 transform (R^T R = I, det R = +1, last row 0 0 0 1)"
+QUATERNION_TOLERANCE = 1e-6
+SWEEP_TOLERANCE_S = 1e-6
+
+# drive.yaml keys, exactly as DriveMeta.to_yaml writes them
+TOP_KEYS = ("format_version", "sequence", "world_frame", "frame_rate_hz", "synthetic", "rig", "camera", "lidar")
+SECTION_KEYS = {
+    "rig": ("T_vehicle_lidar", "T_vehicle_camera"),
+    "camera": ("width", "height", "K", "distortion"),
+    "lidar": ("elevations_deg", "columns", "sweep_period_s", "max_range_m", "min_range_m"),
+}
+
+TRUTH_POSES_COLUMNS = {"frame": "int64", **fmt.POSE_COLUMNS}
+
+
+def truth_points_file(frame: int) -> str:
+    return f"truth/points/{frame:06d}.npz"
+
+
+def truth_label_file(frame: int) -> str:
+    return f"truth/semantickitti/{frame:06d}.label"
+
+
+def truth_camera_ids_file(frame: int) -> str:
+    return f"truth/camera_ids/{frame:06d}.png"
+
+
+@dataclass(frozen=True)
+class DriveSummary:
+    """What validation learned about a drive."""
+
+    sequence: str
+    n_frames: int
+    duration_s: float  # last minus first trigger time
+    n_points: int  # sum of the scans' point counts; -1 when validation was not deep
+    length_m: float  # path length of the GNSS fixes, sum of xy distances
+    synthetic: bool
+
+
+@dataclass(frozen=True)
+class DriveContents:
+    """A validated drive's metadata and tables (what :class:`RawDrive` keeps in memory)."""
+
+    meta: DriveMeta
+    frames: pd.DataFrame
+    gnss: pd.DataFrame
+    odometry: pd.DataFrame
+    truth: dict[str, pd.DataFrame] | None  # poses, trajectory, objects; None without truth/
+    summary: DriveSummary
+
+
+def validate_drive(path: str | Path, deep: bool = True) -> DriveSummary:
+    """Check the drive folder against the contract; raise DriveError on the first violation.
+
+    Shallow validation reads drive.yaml and the tables and checks that every named file
+    exists; deep validation also loads and checks every scan, image and truth file.
+    """
+    return inspect_drive(path, deep).summary
+
+
+def inspect_drive(path: str | Path, deep: bool = True) -> DriveContents:
+    """validate_drive, returning the validated metadata and tables as well."""
+    root = Path(path)
+    _require(root.is_dir(), root, "<folder>", "an existing drive folder", "a file" if root.exists() else "nothing")
+    meta = meta_from_yaml(read_yaml(root, "drive.yaml"), "drive.yaml")
+    frames = _check_frames(root, read_parquet(root, "frames.parquet", fmt.FRAMES_COLUMNS))
+    gnss = _check_gnss(read_parquet(root, "gnss.parquet", fmt.GNSS_COLUMNS))
+    odometry = _check_odometry(read_parquet(root, "odometry.parquet", fmt.ODOMETRY_COLUMNS))
+    truth = _check_truth_tables(root, meta, frames)
+    n_points = _check_frame_files(root, meta, frames, truth is not None) if deep else -1
+    t = frames["t"].to_numpy(np.float64)
+    xy = gnss[["x", "y"]].to_numpy(np.float64)
+    summary = DriveSummary(
+        sequence=meta.sequence,
+        n_frames=len(frames),
+        duration_s=float(t[-1] - t[0]),
+        n_points=n_points,
+        length_m=float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()),
+        synthetic=meta.synthetic,
+    )
+    return DriveContents(meta, frames, gnss, odometry, truth, summary)
+
+
+# --------------------------------------------------------------------------- generic helpers
+
+
+def _require(ok: bool, file: str | Path, field: str, expected: str, found: str | None = None) -> None:
+    if not ok:
+        raise DriveError(file, field, expected, found)
+
+
+def _short(value: object, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _num(x: object) -> str:
+    return f"{x:.9g}"
+
+
+def _require_file(root: Path, name: str, expected: str = "an existing file") -> Path:
+    path = root / name
+    _require(path.is_file(), name, WHOLE_FILE, expected, "no such file")
+    return path
+
+
+def _require_finite(values: np.ndarray, file: str, field: str) -> None:
+    bad = ~np.isfinite(values)
+    if np.any(bad):
+        n_nan = int(np.count_nonzero(np.isnan(values)))
+        first = int(np.argwhere(bad)[0][0])
+        raise DriveError(file, field, "finite values (no NaN or inf)",
+                         f"{n_nan} NaN and {int(bad.sum()) - n_nan} infinite of {values.size} values "
+                         f"(first at index {first})")
+
+
+def _require_increasing(values: np.ndarray, file: str, field: str, strict: bool = True,
+                        labels: np.ndarray | None = None) -> None:
+    step = np.diff(values)
+    bad = np.flatnonzero(step <= 0 if strict else step < 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        where = f"row {i}" + (f" (frame {labels[i]})" if labels is not None else "")
+        raise DriveError(file, field, "strictly increasing values" if strict else "non-decreasing values",
+                         f"{field} = {_num(values[i])} at {where} after {_num(values[i - 1])} at row {i - 1}")
+
+
+def _require_range(values: np.ndarray, low: float, high: float, file: str, field: str, expected: str,
+                   what: str | None = None) -> None:
+    """All values in [low, high]; ``what`` names the checked quantity in the message (default: field)."""
+    bad = np.flatnonzero((values < low) | (values > high))
+    if bad.size:
+        i = int(bad[0])
+        raise DriveError(file, field, expected,
+                         f"{bad.size} of {values.size} values outside, the first {what or field}[{i}] = {_num(values[i])}")
+
+
+def _require_positive(table: pd.DataFrame, column: str, file: str) -> None:
+    values = table[column].to_numpy(np.float64)
+    _require_range(values, np.nextafter(0.0, 1.0), np.inf, file, column, "values > 0")
+
+
+def _require_unit_quaternions(table: pd.DataFrame, file: str) -> None:
+    norm = np.linalg.norm(table[["qx", "qy", "qz", "qw"]].to_numpy(np.float64), axis=1)
+    _require_range(norm, 1.0 - QUATERNION_TOLERANCE, 1.0 + QUATERNION_TOLERANCE, file, "qx,qy,qz,qw",
+                   f"unit quaternions (norm 1 within {QUATERNION_TOLERANCE:g})", what="|q|")
+
+
+# --------------------------------------------------------------------------- drive.yaml
+
+
+def read_yaml(root: Path, name: str) -> dict:
+    path = _require_file(root, name)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        raise DriveError(name, WHOLE_FILE, "a readable YAML document", f"{type(e).__name__}: {e}") from e
+    _require(isinstance(data, dict), name, WHOLE_FILE, "a YAML mapping", type(data).__name__)
+    return data
+
+
+def meta_from_yaml(data: dict, file: str) -> DriveMeta:
+    """DriveMeta from the parsed drive.yaml, checking every key and value."""
+    _require(isinstance(data, dict), file, WHOLE_FILE, "a YAML mapping", type(data).__name__)
+    version = data.get("format_version")
+    _require(type(version) is int and version == fmt.FORMAT_VERSION, file, "format_version",
+             f"format version {fmt.FORMAT_VERSION}", _short(version))
+    _require_keys(data, TOP_KEYS, file, "")
+    for section, keys in SECTION_KEYS.items():
+        _require(isinstance(data[section], dict), file, section, "a mapping", _short(data[section]))
+        _require_keys(data[section], keys, file, f"{section}.")
+    rig, cam, lidar = data["rig"], data["camera"], data["lidar"]
+    # checked in the order DriveMeta.to_yaml writes the keys
+    sequence = _string(data["sequence"], file, "sequence", non_empty=True)
+    world_frame = _string(data["world_frame"], file, "world_frame")
+    frame_rate_hz = _number(data["frame_rate_hz"], file, "frame_rate_hz", positive=True)
+    synthetic = _boolean(data["synthetic"], file, "synthetic")
+    T_vehicle_lidar = _transform(rig["T_vehicle_lidar"], file, "rig.T_vehicle_lidar")
+    T_vehicle_camera = _transform(rig["T_vehicle_camera"], file, "rig.T_vehicle_camera")
+    width = _integer(cam["width"], file, "camera.width", minimum=1)
+    height = _integer(cam["height"], file, "camera.height", minimum=1)
+    K = _intrinsics(cam["K"], file, "camera.K")
+    distortion = _array(cam["distortion"], (5,), file, "camera.distortion")
+    elevations = _elevations(lidar["elevations_deg"], file, "lidar.elevations_deg")
+    columns = _integer(lidar["columns"], file, "lidar.columns", minimum=2)
+    sweep_period_s = _number(lidar["sweep_period_s"], file, "lidar.sweep_period_s", positive=True)
+    min_range = _number(lidar["min_range_m"], file, "lidar.min_range_m", minimum=0.0)
+    max_range = _number(lidar["max_range_m"], file, "lidar.max_range_m", above=min_range,
+                        what=f"a number > lidar.min_range_m = {_num(min_range)}")
+    return DriveMeta(
+        sequence=sequence,
+        world_frame=world_frame,
+        frame_rate_hz=frame_rate_hz,
+        T_vehicle_lidar=T_vehicle_lidar,
+        T_vehicle_camera=T_vehicle_camera,
+        camera=PinholeCamera(K=K, width=width, height=height, distortion=distortion),
+        lidar=SphericalLidar(elevations_deg=elevations, columns=columns, sweep_period_s=sweep_period_s,
+                             max_range_m=max_range, min_range_m=min_range),
+        synthetic=synthetic,
+    )
+
+
+def _require_keys(mapping: dict, allowed: tuple[str, ...], file: str, prefix: str) -> None:
+    for key in mapping:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f" (did you mean '{prefix}{close[0]}'?)" if close else ""
+            raise DriveError(file, f"{prefix}{key}", f"only the keys {', '.join(prefix + k for k in allowed)}",
+                             f"unknown key '{prefix}{key}'{hint}")
+    for key in allowed:
+        _require(key in mapping, file, f"{prefix}{key}", "a value for this required key", "the key missing")
+
+
+def _is_number(x: object) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _nested(value: object, shape: tuple[int | None, ...]) -> bool:
+    """True if value is nested lists of numbers of the given shape (None: any length)."""
+    if not shape:
+        return _is_number(value)
+    return (isinstance(value, list) and (shape[0] is None or len(value) == shape[0])
+            and all(_nested(v, shape[1:]) for v in value))
+
+
+def _array(value: object, shape: tuple[int | None, ...], file: str, field: str) -> np.ndarray:
+    dims = "x".join("N" if d is None else str(d) for d in shape)
+    what = f"a list of {dims}" if len(shape) == 1 else f"a {dims} nested list of"
+    _require(_nested(value, shape), file, field, f"{what} numbers", _short(value))
+    array = np.array(value, dtype=np.float64)
+    _require(bool(np.all(np.isfinite(array))), file, field, f"{what} finite numbers", _short(value))
+    return array
+
+
+def _transform(value: object, file: str, field: str) -> np.ndarray:
+    T = _array(value, (4, 4), file, field)
+    if not se3.is_rigid(T):
+        R = T[:3, :3]
+        raise DriveError(file, field, RIGID_EXPECTED,
+                         f"det R = {np.linalg.det(R):.6g}, max |R^T R - I| = {np.abs(R.T @ R - np.eye(3)).max():.3g}, "
+                         f"last row {T[3].tolist()}")
+    return T
+
+
+def _intrinsics(value: object, file: str, field: str) -> np.ndarray:
+    K = _array(value, (3, 3), file, field)
+    expected = "a 3x3 camera matrix with K[0,0] > 0, K[1,1] > 0 and last row 0 0 1"
+    _require(K[0, 0] > 0 and K[1, 1] > 0 and K[2].tolist() == [0.0, 0.0, 1.0], file, field, expected, _short(value))
+    return K
+
+
+def _elevations(value: object, file: str, field: str) -> np.ndarray:
+    el = _array(value, (None,), file, field)
+    _require(len(el) >= 2 and bool(np.all(np.diff(el) < 0)), file, field,
+             "at least 2 strictly decreasing elevations (row 0 highest)", _short(value))
+    return el
+
+
+def _number(value: object, file: str, field: str, positive: bool = False, minimum: float | None = None,
+            above: float | None = None, what: str | None = None) -> float:
+    ok = _is_number(value) and math.isfinite(value)
+    ok = ok and (not positive or value > 0) and (minimum is None or value >= minimum) and (above is None or value > above)
+    expected = what or ("a number > 0" if positive else f"a number >= {minimum:g}" if minimum is not None else "a number")
+    _require(ok, file, field, expected, _short(value))
+    return float(value)
+
+
+def _integer(value: object, file: str, field: str, minimum: int) -> int:
+    _require(type(value) is int and value >= minimum, file, field, f"an integer >= {minimum}", _short(value))
+    return value
+
+
+def _string(value: object, file: str, field: str, non_empty: bool = False) -> str:
+    _require(isinstance(value, str) and (bool(value) or not non_empty), file, field,
+             "a non-empty string" if non_empty else "a string", _short(value))
+    return value
+
+
+def _boolean(value: object, file: str, field: str) -> bool:
+    _require(isinstance(value, bool), file, field, "true or false", _short(value))
+    return value
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def read_parquet(root: Path, name: str, columns: dict[str, str] | None = None) -> pd.DataFrame:
+    """Read a table; with ``columns``, check it has exactly those columns, of those dtypes, finite."""
+    path = _require_file(root, name)
+    try:
+        table = pd.read_parquet(path)
+    except (pa.ArrowException, OSError, ValueError) as e:
+        raise DriveError(name, WHOLE_FILE, "a readable Parquet table", f"{type(e).__name__}: {e}") from e
+    if columns is not None:
+        _require_columns(table, columns, name)
+    return table
+
+
+def _require_columns(table: pd.DataFrame, columns: dict[str, str], file: str) -> None:
+    for name in table.columns:
+        _require(name in columns, file, str(name), f"only the columns {', '.join(columns)}", f"unknown column '{name}'")
+    for name, dtype in columns.items():
+        _require(name in table.columns, file, name, f"a column of {dtype}", "the column missing")
+        _require(_dtype_matches(table[name], dtype), file, name, f"a column of {dtype}", f"dtype {table[name].dtype}")
+        if dtype != "string":
+            _require_finite(table[name].to_numpy(np.float64, na_value=np.nan), file, name)
+
+
+def _dtype_matches(column: pd.Series, dtype: str) -> bool:
+    if dtype == "int64":
+        return pd.api.types.is_integer_dtype(column.dtype)
+    if dtype == "float64":
+        return pd.api.types.is_float_dtype(column.dtype)
+    return pd.api.types.is_string_dtype(column.dtype) and all(isinstance(v, str) for v in column)
+
+
+def _check_frames(root: Path, frames: pd.DataFrame) -> pd.DataFrame:
+    file = "frames.parquet"
+    _require(len(frames) > 0, file, "frame", "at least one frame", "an empty sequence (no rows)")
+    frame = frames["frame"].to_numpy(np.int64)
+    _require_range(frame, 0, np.iinfo(np.int64).max, file, "frame", "non-negative frame numbers")
+    _require_increasing(frame, file, "frame")
+    _require_increasing(frames["t"].to_numpy(np.float64), file, "t", labels=frame)
+    for column in ("lidar", "camera"):
+        for row, name in enumerate(frames[column]):
+            parts = PurePosixPath(name).parts
+            _require(bool(name) and not PurePosixPath(name).is_absolute() and ".." not in parts, file, column,
+                     "file names relative to the drive folder, inside it", f"{name!r} at row {row}")
+            _require_file(root, name, f"an existing file (named in frames.parquet, row {row}, column '{column}')")
+    return frames
+
+
+def _check_gnss(gnss: pd.DataFrame) -> pd.DataFrame:
+    file = "gnss.parquet"
+    _require(len(gnss) > 0, file, "t", "at least one GNSS fix", "an empty table")
+    _require_increasing(gnss["t"].to_numpy(np.float64), file, "t")
+    _require_positive(gnss, "sigma_xy", file)
+    _require_positive(gnss, "sigma_z", file)
+    return gnss
+
+
+def _check_odometry(odometry: pd.DataFrame) -> pd.DataFrame:
+    file = "odometry.parquet"
+    t0, t1 = odometry["t0"].to_numpy(np.float64), odometry["t1"].to_numpy(np.float64)
+    _require_range(t1 - t0, np.nextafter(0.0, 1.0), np.inf, file, "t1", "t1 > t0 in every row", what="(t1 - t0)")
+    _require_increasing(t0, file, "t0", strict=False)
+    _require_unit_quaternions(odometry, file)
+    _require_positive(odometry, "sigma_trans", file)
+    _require_positive(odometry, "sigma_rot", file)
+    return odometry
+
+
+def _check_truth_tables(root: Path, meta: DriveMeta, frames: pd.DataFrame) -> dict[str, pd.DataFrame] | None:
+    has_truth = (root / "truth").is_dir()
+    _require(has_truth == meta.synthetic, "drive.yaml", "synthetic",
+             "a truth/ folder exactly when the drive is synthetic",
+             f"synthetic: {str(meta.synthetic).lower()} with{'' if has_truth else 'out'} a truth/ folder")
+    if not has_truth:
+        return None
+    poses = read_parquet(root, "truth/poses.parquet", TRUTH_POSES_COLUMNS)
+    trajectory = read_parquet(root, "truth/trajectory.parquet", fmt.POSE_COLUMNS)
+    objects = read_parquet(root, "truth/objects.parquet")
+    for name, table in (("truth/poses.parquet", poses), ("truth/trajectory.parquet", trajectory)):
+        _require(len(table) > 0, name, "t", "at least one pose", "an empty table")
+        _require_increasing(table["t"].to_numpy(np.float64), name, "t")
+        _require_unit_quaternions(table, name)
+    _require_same_frames(poses, frames)
+    for frame in frames["frame"]:
+        for name in (truth_points_file(frame), truth_label_file(frame), truth_camera_ids_file(frame)):
+            _require_file(root, name, f"an existing truth file for frame {frame}")
+    return {"poses": poses, "trajectory": trajectory, "objects": objects}
+
+
+def _require_same_frames(poses: pd.DataFrame, frames: pd.DataFrame) -> None:
+    file, expected = "truth/poses.parquet", "one pose per frame of frames.parquet, at the frame's trigger time"
+    _require(len(poses) == len(frames), file, "frame", expected, f"{len(poses)} poses for {len(frames)} frames")
+    for column, tolerance in (("frame", 0.0), ("t", 1e-9)):
+        a, b = poses[column].to_numpy(np.float64), frames[column].to_numpy(np.float64)
+        bad = np.flatnonzero(np.abs(a - b) > tolerance)
+        _require(bad.size == 0, file, column, expected,
+                 f"{column} = {_num(a[bad[0]])} at row {bad[0]}, frames.parquet has {_num(b[bad[0]])}" if bad.size else None)
+
+
+# --------------------------------------------------------------------------- scans, images, truth files
+
+
+_NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
+
+
+def load_npz(root: Path, name: str) -> dict[str, np.ndarray]:
+    """All arrays of an NPZ archive, loaded eagerly (decompression errors surface here)."""
+    path = _require_file(root, name)
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except _NPZ_ERRORS as e:
+        raise DriveError(name, WHOLE_FILE, "a readable NPZ archive", f"{type(e).__name__}: {e}") from e
+    _require(isinstance(archive, np.lib.npyio.NpzFile), name, WHOLE_FILE, "an NPZ archive", "a single .npy array")
+    with archive:
+        try:
+            return {key: archive[key] for key in archive.files}
+        except _NPZ_ERRORS as e:
+            raise DriveError(name, WHOLE_FILE, "a readable NPZ archive", f"{type(e).__name__}: {e}") from e
+
+
+def load_image(root: Path, name: str) -> np.ndarray:
+    path = _require_file(root, name)
+    try:
+        return io.load_png(path)
+    except OSError as e:
+        raise DriveError(name, WHOLE_FILE, "a readable PNG image", str(e)) from e
+
+
+def check_arrays(arrays: dict[str, np.ndarray], spec: dict[str, tuple[str, tuple[int, ...]]], file: str,
+                 n: int | None = None) -> int:
+    """Check that ``arrays`` holds exactly the arrays of ``spec`` with their dtypes and shapes
+    [N, ...], the same N for all (and N == n when given). Returns N."""
+    for name in arrays:
+        _require(name in spec, file, name, f"only the arrays {', '.join(spec)}", f"an unknown array '{name}'")
+    for name in spec:
+        _require(name in arrays, file, name, "an array of this name", "the array missing")
+    first = next(iter(spec))
+    for name, (dtype, trailing) in spec.items():
+        a = arrays[name]
+        shape = "(" + ", ".join(["N", *map(str, trailing)]) + ("" if trailing else ",") + ")"
+        _require(a.dtype == np.dtype(dtype), file, name, f"dtype {dtype}", f"dtype {a.dtype}")
+        _require(a.ndim == 1 + len(trailing) and a.shape[1:] == trailing, file, name, f"shape {shape}", f"shape {a.shape}")
+        _require(len(a) == len(arrays[first]), file, name, f"N = {len(arrays[first])} like '{first}'", f"N = {len(a)}")
+    count = len(arrays[first])
+    _require(n is None or count == n, file, first, f"N = {n}, the point count of the frame's scan", f"N = {count}")
+    return count
+
+
+def check_scan(arrays: dict[str, np.ndarray], meta: DriveMeta, frame_t: float, file: str) -> Scan:
+    """Check one scan's arrays against the contract and drive.yaml; return them as a Scan."""
+    n = check_arrays(arrays, fmt.SCAN_ARRAYS, file)
+    _require(n > 0, file, "xyz", "at least one point", "an empty scan (N = 0)")
+    for name in ("xyz", "intensity", "t"):
+        _require_finite(arrays[name], file, name)
+    _require_range(arrays["intensity"], 0.0, 1.0, file, "intensity", "reflectance in [0, 1]")
+    rows, columns = meta.lidar.rows, meta.lidar.columns
+    _require_range(arrays["ring"], 0, rows - 1, file, "ring", f"beam indices < {rows} (lidar.elevations_deg)")
+    _require_range(arrays["column"], 0, columns - 1, file, "column", f"column indices < {columns} (lidar.columns)")
+    half = meta.lidar.sweep_period_s / 2.0 + SWEEP_TOLERANCE_S
+    _require_range(arrays["t"], frame_t - half, frame_t + half, file, "t",
+                   f"times within the sweep [{_num(frame_t - half)}, {_num(frame_t + half)}] s "
+                   f"(trigger t = {_num(frame_t)} s +- sweep_period_s / 2)")
+    return Scan(**arrays)
+
+
+def check_image(image: np.ndarray, shape: tuple[int, ...], dtype: str, file: str, what: str) -> np.ndarray:
+    _require(image.shape == shape and image.dtype == np.dtype(dtype), file, "image",
+             f"{what}: {dtype} of shape {shape} (drive.yaml camera.height, camera.width)",
+             f"{image.dtype} of shape {image.shape}")
+    return image
+
+
+def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_truth: bool) -> int:
+    """Deep checks of every scan, image and per-frame truth file; returns the total point count."""
+    size = (meta.camera.height, meta.camera.width)
+    total = 0
+    for frame, t, lidar, camera in frames[["frame", "t", "lidar", "camera"]].itertuples(index=False):
+        n = len(check_scan(load_npz(root, lidar), meta, float(t), lidar))
+        check_image(load_image(root, camera), size + (3,), "uint8", camera, "an RGB image")
+        if has_truth:
+            check_arrays(load_npz(root, truth_points_file(frame)), fmt.TRUTH_POINT_ARRAYS, truth_points_file(frame), n)
+            check_image(load_image(root, truth_camera_ids_file(frame)), size, "uint16", truth_camera_ids_file(frame),
+                        "an object-id image")
+            label_bytes = (root / truth_label_file(frame)).stat().st_size
+            _require(label_bytes == 4 * n, truth_label_file(frame), WHOLE_FILE,
+                     f"{n} uint32 labels ({4 * n} bytes), one per point of the scan", f"{label_bytes} bytes")
+        total += n
+    return total

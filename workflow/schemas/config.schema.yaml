@@ -1,0 +1,243 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: XD-MAP workflow configuration
+description: >
+  The science of a run: the synthetic cities, the sequences driven through them, the
+  sensors, the split and the training settings. Executors and resources belong in a
+  profile (profiles/), not here. Every section rejects unknown keys.
+type: object
+additionalProperties: false
+required: [seed, cities, sequences, sensors, split]
+properties:
+  profile:
+    type: string
+    description: Name of this configuration (default, ci, paper); recorded with the results.
+    default: default
+    pattern: "^[a-z][a-z0-9_]*$"
+  seed:
+    type: integer
+    description: Master seed; every random stream (city, drive, sensor noise) is derived from it.
+    minimum: 0
+    default: 0
+  cities:
+    type: object
+    description: Synthetic cities by id; each is one shared metric world frame.
+    minProperties: 1
+    propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
+    additionalProperties: {$ref: "#/$defs/city"}
+  sequences:
+    type: object
+    description: Sequences by id; each is one drive through a city.
+    minProperties: 1
+    propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
+    additionalProperties: {$ref: "#/$defs/sequence"}
+  sensors: {$ref: "#/$defs/sensors"}
+  split: {$ref: "#/$defs/split"}
+  training: {$ref: "#/$defs/training"}
+
+$defs:
+  range2:
+    type: array
+    description: "[min, max] of a uniform draw."
+    items: {type: number, minimum: 0}
+    minItems: 2
+    maxItems: 2
+  xy:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+  xyz:
+    type: array
+    items: {type: number}
+    minItems: 3
+    maxItems: 3
+  city:
+    type: object
+    additionalProperties: false
+    description: A city on a perturbed grid of junctions joined by curved roads.
+    properties:
+      grid:
+        type: object
+        additionalProperties: false
+        description: Junction grid.
+        default: {}
+        properties:
+          nx: {type: integer, minimum: 2, maximum: 50, default: 5, description: Junctions along x.}
+          ny: {type: integer, minimum: 2, maximum: 50, default: 4, description: Junctions along y.}
+          block_m: {type: number, minimum: 40, maximum: 500, default: 110, description: Junction spacing (m).}
+          jitter_m: {type: number, minimum: 0, maximum: 30, default: 6, description: Random offset of each junction (m).}
+          curve_m: {type: number, minimum: 0, maximum: 40, default: 10, description: Largest sideways bulge of a road between junctions (m).}
+      road:
+        type: object
+        additionalProperties: false
+        description: Road cross-section.
+        default: {}
+        properties:
+          lane_width_m: {type: number, minimum: 2.5, maximum: 5, default: 3.5, description: Width of a driving lane (m); one per direction.}
+          parking_lane_m: {type: number, minimum: 0, maximum: 4, default: 2.5, description: Width of the parking strip on each side (m).}
+          sidewalk_m: {type: number, minimum: 1, maximum: 10, default: 4.0, description: Sidewalk width (m); poles, signs and trees stand on it.}
+          curb_height_m: {type: number, minimum: 0, maximum: 0.4, default: 0.12, description: Height of the sidewalk above the road (m).}
+      density_per_km:
+        type: object
+        additionalProperties: false
+        description: Objects per km of road, both sides together.
+        default: {}
+        properties:
+          pole: {type: number, minimum: 0, maximum: 500, default: 60, description: Free-standing poles.}
+          sign: {type: number, minimum: 0, maximum: 500, default: 50, description: Signs on posts (each post is a pole).}
+          tree: {type: number, minimum: 0, maximum: 500, default: 40, description: Trees (trunks look like poles).}
+          bollard: {type: number, minimum: 0, maximum: 500, default: 30, description: Bollards (short posts, not poles).}
+          parked_car: {type: number, minimum: 0, maximum: 200, default: 20, description: Parked cars in the parking strips.}
+      traffic_lights:
+        type: object
+        additionalProperties: false
+        description: Traffic lights at junctions, one per approach.
+        default: {}
+        properties:
+          junction_fraction: {type: number, minimum: 0, maximum: 1, default: 0.7, description: Share of junctions (degree >= 3) with traffic lights.}
+          mast_fraction: {type: number, minimum: 0, maximum: 1, default: 0.4, description: Share of lights hung from a mast arm over the road instead of mounted on a pole.}
+      sign_away_fraction: {type: number, minimum: 0, maximum: 1, default: 0.15, description: Share of signs facing away from the approaching traffic.}
+      buildings:
+        type: object
+        additionalProperties: false
+        description: Facades lining the blocks.
+        default: {}
+        properties:
+          setback_m: {type: number, minimum: 0, maximum: 50, default: 3, description: Gap between the sidewalk and the facades (m).}
+          height_m: {$ref: "#/$defs/range2", default: [6, 20], description: Facade height range (m).}
+      moving_cars: {type: integer, minimum: 0, maximum: 1000, default: 25, description: Cars driving through the city on the opposite lanes.}
+  sequence:
+    type: object
+    additionalProperties: false
+    required: [city, route]
+    description: A drive along the shortest road path through the given junctions.
+    properties:
+      city: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: Id of the city in `cities`.}
+      route:
+        type: array
+        description: Junctions [i, j] (grid indices) to pass in order; consecutive ones are joined by the shortest road path.
+        minItems: 2
+        items:
+          type: array
+          items: {type: integer, minimum: 0}
+          minItems: 2
+          maxItems: 2
+      speed_mps: {type: number, exclusiveMinimum: 0, maximum: 40, default: 10, description: Cruise speed (m/s); slower in turns.}
+  sensors:
+    type: object
+    additionalProperties: false
+    description: The sensor rig shared by all sequences of a run.
+    properties:
+      frame_rate_hz: {type: number, exclusiveMinimum: 0, maximum: 50, default: 10, description: Frame (trigger) rate; the LiDAR sweeps once per frame.}
+      lidar:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: 360 degree rolling-shutter LiDAR; each column is measured at its own time and pose.
+        properties:
+          rows: {type: integer, minimum: 2, maximum: 256, default: 32, description: Beams, evenly spread over the vertical FOV (unless elevations_deg is given).}
+          fov_up_deg: {type: number, minimum: -90, maximum: 90, default: 15, description: Top of the vertical FOV (deg).}
+          fov_down_deg: {type: number, minimum: -90, maximum: 90, default: -25, description: Bottom of the vertical FOV (deg).}
+          elevations_deg:
+            type: [array, "null"]
+            items: {type: number, minimum: -90, maximum: 90}
+            minItems: 2
+            default: null
+            description: Explicit beam elevations (deg), strictly decreasing; overrides rows/fov.
+          columns: {type: integer, minimum: 16, maximum: 8192, default: 1024, description: Firings per turn (horizontal resolution 360/columns deg).}
+          sweep_period_s: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1, description: Duration of one turn (s).}
+          max_range_m: {type: number, exclusiveMinimum: 0, maximum: 500, default: 100, description: Farthest return (m).}
+          min_range_m: {type: number, minimum: 0, maximum: 10, default: 1.5, description: Nearest return (m); closer hits (the own car) are dropped.}
+          range_noise_m: {type: number, minimum: 0, maximum: 1, default: 0.02, description: 1-sigma Gaussian range noise (m).}
+          dropout: {type: number, minimum: 0, maximum: 1, default: 0.02, description: Probability that a return is lost.}
+      camera:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Front pinhole camera, global shutter at the trigger time.
+        properties:
+          width: {type: integer, minimum: 16, maximum: 8192, default: 960, description: Image width (px).}
+          height: {type: integer, minimum: 8, maximum: 8192, default: 360, description: Image height (px).}
+          hfov_deg: {type: number, exclusiveMinimum: 10, exclusiveMaximum: 170, default: 100, description: Horizontal field of view (deg).}
+          noise_dn: {type: number, minimum: 0, maximum: 50, default: 2, description: 1-sigma pixel noise (8-bit digital numbers).}
+      rig:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Mounting in the vehicle frame (x forward, y left, z up; origin on the road below the rear axle).
+        properties:
+          lidar_xyz_m: {$ref: "#/$defs/xyz", default: [1.0, 0.0, 1.9], description: LiDAR centre (m).}
+          camera_xyz_m: {$ref: "#/$defs/xyz", default: [1.7, 0.2, 1.5], description: Camera centre (m); its offset from the LiDAR is the parallax.}
+          camera_pitch_deg: {type: number, minimum: -30, maximum: 30, default: 0, description: Camera pitch, positive looking down (deg).}
+      gnss:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Position fixes with white noise and a slowly wandering bias (first-order Gauss-Markov).
+        properties:
+          rate_hz: {type: number, exclusiveMinimum: 0, maximum: 100, default: 10, description: Fix rate.}
+          sigma_xy_m: {type: number, exclusiveMinimum: 0, maximum: 20, default: 0.3, description: 1-sigma horizontal white noise (m), also the stated sigma.}
+          sigma_z_m: {type: number, exclusiveMinimum: 0, maximum: 20, default: 0.5, description: 1-sigma vertical white noise (m), also the stated sigma.}
+          bias_sigma_m: {type: number, minimum: 0, maximum: 20, default: 0.5, description: Stationary 1-sigma of the bias per axis (m); not part of the stated sigma.}
+          bias_tau_s: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 60, description: Correlation time of the bias (s).}
+      odometry:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Relative motion from wheels and IMU, with scale error and yaw-rate bias (drift).
+        properties:
+          rate_hz: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 100, description: Increment rate.}
+          sigma_trans_m: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.002, description: 1-sigma translation noise per increment (m), stated.}
+          sigma_rot_rad: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.0002, description: 1-sigma yaw noise per increment (rad), stated.}
+          scale_error: {type: number, minimum: -0.2, maximum: 0.2, default: 0.01, description: Relative error of the travelled distance (wheel radius).}
+          yaw_rate_bias_dps: {type: number, minimum: -10, maximum: 10, default: 0.05, description: Gyro bias (deg/s).}
+  split:
+    type: object
+    additionalProperties: false
+    description: Geographic split (DESIGN section 6).
+    properties:
+      test_areas:
+        type: array
+        description: Test areas, polygons in the world frame of a city.
+        minItems: 1
+        items:
+          type: object
+          additionalProperties: false
+          required: [name, city, polygon]
+          properties:
+            name: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: Id of the area.}
+            city: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: City whose world frame the polygon is in.}
+            polygon:
+              type: array
+              description: "Vertices [x, y] (m), at least 3."
+              minItems: 3
+              items: {$ref: "#/$defs/xy"}
+      buffer_m: {type: number, minimum: 0, maximum: 10000, default: 100, description: Frames closer than this to a test area (but outside) are buffer, unused.}
+      eval_every: {type: integer, minimum: 1, maximum: 1000, default: 5, description: Evaluate every n-th test frame.}
+  training:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Training settings of the LiDAR models; iterations are the same for every variant.
+    properties:
+      mask2former:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Mask2Former on range images (2D semantic and panoptic).
+        properties:
+          iterations: {type: integer, minimum: 1, default: 2000, description: Optimiser steps.}
+          batch_size: {type: integer, minimum: 1, default: 4, description: Range images per step.}
+          learning_rate: {type: number, exclusiveMinimum: 0, default: 0.0001, description: AdamW learning rate.}
+          weight_decay: {type: number, minimum: 0, default: 0.05, description: AdamW weight decay.}
+          num_queries: {type: integer, minimum: 1, default: 50, description: Object queries.}
+      cylinder3d:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Cylinder3D on point clouds (3D semantic).
+        properties:
+          iterations: {type: integer, minimum: 1, default: 2000, description: Optimiser steps.}
+          batch_size: {type: integer, minimum: 1, default: 2, description: Scans per step.}
+          learning_rate: {type: number, exclusiveMinimum: 0, default: 0.001, description: Adam learning rate.}
+          grid_size: {type: array, items: {type: integer, minimum: 1}, minItems: 3, maxItems: 3, default: [240, 180, 16], description: "Cylindrical voxel grid (rho, phi, z)."}
