@@ -194,6 +194,7 @@ $defs:
   split:
     type: object
     additionalProperties: false
+    required: [test_areas]
     description: Geographic split (DESIGN section 6).
     properties:
       test_areas:

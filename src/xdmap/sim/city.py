@@ -108,6 +108,13 @@ class City:
         io.save_parquet(folder / "objects.parquet", self.objects)
         io.save_parquet(folder / "moving.parquet", self.moving)
 
+    @staticmethod
+    def load(folder: str | Path, name: str, params: CityParams) -> "City":
+        folder = Path(folder)
+        read = {n: pd.read_parquet(folder / f"{n}.parquet") for n in ("nodes", "edges", "roads", "objects", "moving")}
+        polylines = {int(e): g.sort_values("k")[["x", "y"]].to_numpy() for e, g in read["roads"].groupby("edge")}
+        return City(name, params, read["nodes"], read["edges"], polylines, read["objects"], read["moving"])
+
 
 def build_city(name: str, params: CityParams, rng: np.random.Generator) -> City:
     """Roads first, then the objects beside them, then the facades behind the sidewalks."""

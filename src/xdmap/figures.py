@@ -1,0 +1,51 @@
+"""Figures for the report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from xdmap import labels  # noqa: E402
+from xdmap.sim.city import City  # noqa: E402
+
+
+def city_map(city: City, routes: dict[str, pd.DataFrame], test_areas: list[dict], path: str | Path) -> None:
+    """Bird's-eye view: roads, facades, objects by class, each sequence's route and the test areas."""
+    fig, ax = plt.subplots(figsize=(10, 8), dpi=120)
+    half = city.params.road_half_m
+    for points in city.polylines.values():
+        ax.plot(points[:, 0], points[:, 1], color="0.8", lw=2 * half * 0.35, solid_capstyle="round", zorder=1)
+    objects = city.objects
+    buildings = objects[objects["kind"] == "building"]
+    for b in buildings.itertuples():
+        d, n = np.array([np.cos(b.yaw), np.sin(b.yaw)]), np.array([-np.sin(b.yaw), np.cos(b.yaw)])
+        corners = np.array([[b.x, b.y] + sx * b.length / 2 * d + sy * b.width / 2 * n
+                            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+        ax.fill(corners[:, 0], corners[:, 1], color="0.9", ec="0.75", lw=0.4, zorder=0)
+    distractors = objects[objects["kind"].isin(["tree_trunk", "bollard", "parked_car"])]
+    ax.scatter(distractors["x"], distractors["y"], s=3, c="0.55", label="distractors (trees, bollards, cars)", zorder=2)
+    for label in labels.OBJECT_CLASSES:
+        rows = objects[(objects["label"] == label) & (objects["kind"] != "mast_arm")]
+        colour = np.array(labels.CLASSES[label][1]) / 255.0
+        ax.scatter(rows["x"], rows["y"], s=6, color=colour, label=f"{labels.class_name(label)} ({len(rows)})", zorder=3)
+    for name, poses in routes.items():
+        ax.plot(poses["x"], poses["y"], lw=1.2, label=f"route {name}", zorder=4)
+    for area in test_areas:
+        poly = np.array(area["polygon"] + area["polygon"][:1])
+        ax.plot(poly[:, 0], poly[:, 1], "k--", lw=1.2, zorder=5)
+        ax.text(poly[:, 0].mean(), poly[:, 1].max() + 5, f"test: {area['name']}", ha="center", fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"City '{city.name}' ({city.edges['length'].sum() / 1000:.2f} km of road)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)

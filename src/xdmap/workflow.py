@@ -1,0 +1,10 @@
+"""What the workflow asks for: target lists computed from a validated config (tested in pytest)."""
+
+from __future__ import annotations
+
+
+def final_targets_for(config: dict) -> list[str]:
+    targets = ["results/config.yaml"]
+    targets += [f"results/{seq}/drive_summary.json" for seq in config["sequences"]]
+    targets += [f"results/figures/city_{city}.png" for city in config["cities"]]
+    return targets

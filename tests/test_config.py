@@ -1,0 +1,64 @@
+"""Config validation: typos and wrong types fail at start, naming the key path."""
+
+import copy
+
+import pytest
+import yaml
+
+from tests.conftest import REPO
+from xdmap.config import ConfigError, load_config, validate_config
+
+
+def _raw(name="ci"):
+    return yaml.safe_load((REPO / "config" / f"{name}.yaml").read_text())
+
+
+@pytest.mark.parametrize("name", ["config", "ci", "paper"])
+def test_shipped_configs_are_valid(name):
+    cfg = load_config(REPO / "config" / f"{name}.yaml")
+    assert cfg["profile"] == name if name != "config" else cfg["profile"] == "default"
+
+
+def test_defaults_are_filled_in():
+    cfg = validate_config(_raw())
+    assert cfg["sensors"]["gnss"]["sigma_xy_m"] == 0.3
+    assert cfg["cities"]["tiny"]["road"]["lane_width_m"] == 3.5
+    assert cfg["training"]["mask2former"]["learning_rate"] == 0.0001
+
+
+def test_paper_config_has_the_paper_sensor_sizes():
+    cfg = load_config(REPO / "config" / "paper.yaml")
+    assert (cfg["sensors"]["lidar"]["rows"], cfg["sensors"]["lidar"]["columns"]) == (128, 1812)
+    assert (cfg["sensors"]["camera"]["width"], cfg["sensors"]["camera"]["height"]) == (4096, 1536)
+    assert cfg["sensors"]["frame_rate_hz"] == 10
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda c: c["sensors"]["lidar"].__setitem__("rowz", 32), "sensors.lidar.rowz: unknown key (expected one of: columns,"),
+        (lambda c: c.__setitem__("sequnces", {}), "sequnces: unknown key"),
+        (lambda c: c["sensors"]["lidar"].__setitem__("rows", "many"), "sensors.lidar.rows: 'many' is not of type 'integer'"),
+        (lambda c: c["sensors"]["lidar"].__setitem__("rows", 1), "sensors.lidar.rows: 1 is less than the minimum of 2"),
+        (lambda c: c["sequences"]["ci_a"].__setitem__("city", "nowhere"), "sequences.ci_a.city: unknown city 'nowhere'"),
+        (lambda c: c["sequences"]["ci_a"].__setitem__("route", [[0, 0], [9, 0]]), "sequences.ci_a.route.1: junction [9, 0] is off the grid"),
+        (lambda c: c["sequences"].__setitem__("Bad-Name", c["sequences"]["ci_a"]), "does not match"),
+        (lambda c: c["split"].pop("test_areas"), "split: 'test_areas' is a required property"),
+        (lambda c: c["split"]["test_areas"][0].update(polygon=[[0, 0], [1, 1]]), "split.test_areas.0.polygon: [[0, 0], [1, 1]] is too short"),
+        (lambda c: c["sensors"]["lidar"].update(fov_up_deg=-30), "sensors.lidar.fov_up_deg: expected > fov_down_deg"),
+    ],
+)
+def test_bad_config_is_rejected_naming_the_key(edit, message):
+    cfg = copy.deepcopy(_raw())
+    edit(cfg)
+    with pytest.raises(ConfigError) as err:
+        validate_config(cfg, source="ci.yaml")
+    assert message in str(err.value)
+    assert str(err.value).startswith("ci.yaml: ")
+
+
+def test_unreadable_yaml_names_the_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("seed: [unclosed\n")
+    with pytest.raises(ConfigError, match="bad.yaml: not valid YAML"):
+        load_config(bad)

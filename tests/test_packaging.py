@@ -1,0 +1,30 @@
+"""One place for the pins: requirements files under envs/, mirrored by the conda env."""
+
+import re
+
+import yaml
+
+from tests.conftest import REPO
+
+
+def _pins(path):
+    lines = [l.split("#")[0].strip() for l in (REPO / path).read_text().splitlines()]
+    return [l for l in lines if l]
+
+
+def test_every_runtime_dependency_is_pinned_exactly_and_torch_is_the_cpu_wheel():
+    pins = _pins("envs/requirements.txt") + _pins("envs/requirements-dev.txt")
+    assert pins and all(re.fullmatch(r"[A-Za-z0-9_.\-]+==[0-9][A-Za-z0-9.+]*", p) for p in pins), pins
+    assert "torch==2.13.0" in pins
+
+
+def test_conda_env_mirrors_the_requirements():
+    env = yaml.safe_load((REPO / "envs" / "xdmap.yaml").read_text())
+    pip = next(d["pip"] for d in env["dependencies"] if isinstance(d, dict))
+    assert sorted(p for p in pip if "==" in p) == sorted(_pins("envs/requirements.txt"))
+
+
+def test_pyproject_reads_the_pins_from_envs():
+    text = (REPO / "pyproject.toml").read_text()
+    assert 'dependencies = { file = ["envs/requirements.txt"] }' in text
+    assert not re.search(r"^dependencies\s*=\s*\[", text, re.M)

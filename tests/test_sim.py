@@ -1,0 +1,167 @@
+"""The simulator is physically honest: rolling shutter, camera ids, GNSS noise, determinism."""
+
+from __future__ import annotations
+
+import filecmp
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import straight_city, straight_trajectory
+from xdmap import labels
+from xdmap.geometry import se3
+from xdmap.geometry.pinhole import PinholeCamera
+from xdmap.geometry.spherical import SphericalLidar
+from xdmap.sim import sensors
+from xdmap.sim.drive import Rig, camera_rotation, city_from_config, simulate_sequence, trigger_times
+from xdmap.sim.scene import MovingCars, Scene, ray_box
+from xdmap.sim.trajectory import drive
+
+NO_NOISE = sensors.LidarNoise(range_sigma_m=0.0, dropout=0.0)
+
+
+def _scene(city):
+    return Scene(city, MovingCars.from_city(city, exclude=set())[0])
+
+
+def test_rolling_shutter_displaces_a_static_pole_by_speed_times_dt(city_params):
+    """A pole straight behind is cut by the seam: it is seen at the start and again at the end of
+    the sweep. Between the two the car moved v * dt, so in the raw scan the pole's two halves sit
+    v * dt apart along x -- the distortion motion compensation must undo."""
+    speed = 12.0
+    pole = {"kind": "pole", "shape": "cylinder", "x": -10.0, "y": 0.0, "z": 0.0, "radius": 0.1, "height": 4.0}
+    scene = _scene(straight_city([pole], city_params))
+    trajectory = straight_trajectory(speed, 10.0, x0=-speed * 5.0)  # at x = 0 at the trigger, t = 5 s
+    lidar = SphericalLidar.uniform(8, 10.0, -10.0, 720, 0.1, 100.0, 0.5)
+    T_vl = se3.make(np.eye(3), [0.0, 0.0, 1.0])
+    scan, truth = sensors.lidar_scan(scene, lidar, T_vl, trajectory, 5.0, NO_NOISE, np.random.default_rng(0))
+    on_pole = truth.object == 3
+    start = on_pole & (scan.column < 10)
+    end = on_pole & (scan.column > 710)
+    assert start.sum() >= 4 and end.sum() >= 4
+    dt = scan.t[end].mean() - scan.t[start].mean()
+    assert dt == pytest.approx(0.1, abs=0.002)
+    shift = scan.xyz[end, 0].mean() - scan.xyz[start, 0].mean()
+    assert shift == pytest.approx(-speed * dt, abs=0.01)
+    # and with the car standing still there is no displacement
+    still, truth_still = sensors.lidar_scan(scene, lidar, T_vl, straight_trajectory(1e-6, 10.0), 5.0, NO_NOISE,
+                                            np.random.default_rng(0))
+    on = truth_still.object == 3
+    assert abs(still.xyz[on & (still.column > 710), 0].mean() - still.xyz[on & (still.column < 10), 0].mean()) < 0.01
+
+
+def test_lidar_ranges_and_labels_of_a_known_wall(city_params):
+    """A facade 20 m ahead: every forward beam that hits it reports 20 m / cos(angle) in the LiDAR frame."""
+    wall = {"kind": "building", "shape": "box", "x": 25.0, "y": 0.0, "z": 0.0, "length": 10.0, "width": 40.0,
+            "height": 30.0, "yaw": 0.0}
+    scene = _scene(straight_city([wall], city_params))
+    lidar = SphericalLidar.uniform(4, 5.0, -5.0, 360, 0.1, 100.0, 0.5)
+    scan, truth = sensors.lidar_scan(scene, lidar, se3.make(np.eye(3), [0, 0, 2.0]), straight_trajectory(1e-6, 10.0),
+                                     5.0, NO_NOISE, np.random.default_rng(0))
+    front = truth.object == 3
+    assert front.sum() > 50
+    assert np.allclose(scan.xyz[front, 0], 20.0, atol=1e-3)
+    assert (truth.semantic[front] == labels.BACKGROUND).all() and (truth.instance[front] == 0).all()
+
+
+def test_known_object_appears_in_camera_ids_where_it_projects(city_params):
+    pole = {"kind": "pole", "shape": "cylinder", "x": 25.0, "y": 2.0, "z": 0.0, "radius": 0.15, "height": 6.0}
+    sign = {"kind": "sign", "shape": "rectangle", "x": 30.0, "y": -3.0, "z": 2.5, "width": 1.0, "height": 0.8,
+            "yaw": np.pi}
+    scene = _scene(straight_city([pole, sign], city_params))
+    camera = PinholeCamera.from_hfov(320, 120, 100.0)
+    T_vc = se3.make(camera_rotation(0.0), [1.7, 0.2, 1.5])
+    trajectory = straight_trajectory(1e-6, 10.0)
+    _, ids = sensors.camera_image(scene, camera, camera.pixel_rays(), T_vc, trajectory, 5.0, 0.0,
+                                  np.random.default_rng(0))
+    T_cw = se3.inverse(trajectory.poses(np.array([5.0]))[0] @ T_vc)
+    for oid, point in ((3, [25.0 - 0.15, 2.0, 3.0]), (4, [30.0 - 0.011, -3.0, 2.5])):
+        uv, ok = camera.project(se3.apply(T_cw, np.array([point])))
+        col, row = np.rint(uv[0]).astype(int)
+        assert ok[0] and camera.in_image(uv)[0]
+        assert ids[row, col] == oid
+    assert ids[0, 0] == 0  # sky
+    assert set(np.unique(ids)) <= {0, 1, 2, 3, 4}  # sky, road, sidewalks, the two objects
+
+
+def test_ray_box_known_distance_and_normal():
+    d, n = ray_box(np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]]), np.array([[10.0, 0.0]]), np.array([0.0]),
+                   np.array([4.0, 2.0, 1.5]))
+    assert d[0] == pytest.approx(8.0) and np.allclose(n[0], [-1.0, 0.0, 0.0])
+    miss, _ = ray_box(np.array([[0.0, 0.0, 2.0]]), np.array([[1.0, 0.0, 0.0]]), np.array([[10.0, 0.0]]),
+                      np.array([0.3]), np.array([4.0, 2.0, 1.5]))
+    assert np.isinf(miss[0])
+
+
+@pytest.mark.parametrize("bias_sigma", [0.0, 0.4])
+def test_gnss_noise_statistics_match_the_config(bias_sigma):
+    noise = sensors.GnssNoise(rate_hz=10.0, sigma_xy_m=0.3, sigma_z_m=0.5, bias_sigma_m=bias_sigma, bias_tau_s=2.0)
+    trajectory = straight_trajectory(10.0, 4000.0)
+    fixes = sensors.gnss_fixes(trajectory, noise, np.random.default_rng(3))
+    truth = trajectory.poses(fixes["t"].to_numpy())[:, :3, 3]
+    err = fixes[["x", "y", "z"]].to_numpy() - truth
+    expected = np.sqrt(np.array([0.3, 0.3, 0.5]) ** 2 + bias_sigma**2)
+    assert np.allclose(err.std(axis=0), expected, rtol=0.05)
+    assert np.all(np.abs(err.mean(axis=0)) < 0.05)
+    assert (fixes["sigma_xy"] == 0.3).all() and (fixes["sigma_z"] == 0.5).all()
+    # the bias is correlated over time, the white noise is not
+    lag1 = np.corrcoef(err[1:, 0], err[:-1, 0])[0, 1]
+    assert lag1 == pytest.approx(bias_sigma**2 * np.exp(-0.05) / expected[0] ** 2, abs=0.05)
+
+
+def test_odometry_drifts_by_its_scale_error_and_gyro_bias():
+    noise = sensors.OdometryNoise(rate_hz=100.0, sigma_trans_m=1e-9, sigma_rot_rad=1e-9, scale_error=0.02,
+                                  yaw_rate_bias_dps=0.1)
+    odo = sensors.odometry(straight_trajectory(10.0, 100.0), noise, np.random.default_rng(0))
+    distance = np.hypot(odo["dx"], odo["dy"]).sum()
+    assert distance == pytest.approx(1.02 * 10.0 * (odo["t1"].iloc[-1] - odo["t0"].iloc[0]), rel=1e-4)
+    yaw = 2 * np.arctan2(odo["qz"], odo["qw"])
+    assert yaw.sum() == pytest.approx(np.radians(0.1) * (odo["t1"].iloc[-1] - odo["t0"].iloc[0]), rel=1e-3)
+
+
+def test_trajectory_follows_the_route_and_slows_in_turns(ci_config):
+    city = city_from_config("tiny", ci_config)
+    trajectory = drive(city, [(0, 0), (2, 0), (2, 1)], 12.0)
+    assert len(trajectory.edges) == 3  # (0,0)-(1,0)-(2,0)-(2,1)
+    v = trajectory.speed(trajectory.t)
+    assert v.max() <= 12.0 + 1e-6 and v.min() < 8.0  # the turn at (2, 0)
+    T = trajectory.poses(np.array([0.0, trajectory.duration]))
+    start, end = city.nodes.iloc[city.node_index(0, 0)], city.nodes.iloc[city.node_index(2, 1)]
+    assert np.hypot(T[0, 0, 3] - start.x, T[0, 1, 3] - start.y) < 6.0
+    assert np.hypot(T[1, 0, 3] - end.x, T[1, 1, 3] - end.y) < 6.0
+
+
+def test_city_has_every_kind_and_upright_signs_facing_both_ways(ci_config):
+    city = city_from_config("tiny", ci_config)
+    kinds = set(city.objects["kind"])
+    assert {"pole", "traffic_light", "sign", "tree_trunk", "bollard", "building", "parked_car", "moving_car"} <= kinds
+    signs = city.objects[city.objects["kind"] == "sign"]
+    assert set(signs["shape"]) == {"rectangle", "circle", "triangle"}
+    poles = city.objects[city.objects["kind"] == "pole"]
+    assert poles["radius"].between(0.04, 0.18).all() and poles["height"].between(0.5, 9.0).all()
+
+
+def _simulate(ci_config, out: Path) -> Path:
+    spec = ci_config["sequences"]["ci_a"]
+    return simulate_sequence("ci_a", city_from_config("tiny", ci_config), [tuple(r) for r in spec["route"]],
+                             spec["speed_mps"], Rig.from_config(ci_config["sensors"]), ci_config["seed"], out)
+
+
+def test_same_seed_gives_byte_identical_drives(ci_config, tmp_path):
+    a, b = _simulate(ci_config, tmp_path / "a"), _simulate(ci_config, tmp_path / "b")
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert len(files) > 100
+    assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    _, mismatch, errors = filecmp.cmpfiles(a, b, [str(f) for f in files], shallow=False)
+    assert mismatch == [] and errors == []
+    other = dict(ci_config, seed=ci_config["seed"] + 1)
+    c = _simulate(other, tmp_path / "c")
+    assert not filecmp.cmp(a / "lidar" / "000000.npz", c / "lidar" / "000000.npz", shallow=False)
+
+
+def test_trigger_times_keep_every_sweep_inside_the_drive(ci_config):
+    rig = Rig.from_config(ci_config["sensors"])
+    times = trigger_times(straight_trajectory(10.0, 3.0), rig)
+    assert times[0] == pytest.approx(0.05) and times[-1] + 0.05 <= 3.0
+    assert np.allclose(np.diff(times), 0.1)

@@ -1,0 +1,26 @@
+# Validation of the config, wildcard constraints and input functions; no rules.
+from xdmap.config import validate_config
+from xdmap.workflow import final_targets_for
+
+validate_config(config, source="config")
+
+
+wildcard_constraints:
+    seq="|".join(config["sequences"]),
+    city="|".join(config["cities"]),
+
+
+def final_targets():
+    return final_targets_for(config)
+
+
+def city_of(wildcards):
+    return f"results/cities/{config['sequences'][wildcards.seq]['city']}"
+
+
+def drives_in_city(wildcards):
+    return [
+        f"results/drives/{s}"
+        for s, spec in config["sequences"].items()
+        if spec["city"] == wildcards.city
+    ]

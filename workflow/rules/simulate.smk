@@ -1,0 +1,105 @@
+# Stage 1: the synthetic city and raw drives (DESIGN section 4), checked against the contract.
+
+
+rule effective_config:
+    output:
+        "results/config.yaml",
+    log:
+        "results/logs/effective_config.log",
+    benchmark:
+        "results/benchmarks/effective_config.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=200,
+        runtime=5,
+    params:
+        config=config,
+    script:
+        "../scripts/effective_config.py"
+
+
+rule build_city:
+    output:
+        directory("results/cities/{city}"),
+    log:
+        "results/logs/build_city/{city}.log",
+    benchmark:
+        "results/benchmarks/build_city/{city}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        config=config,
+    script:
+        "../scripts/build_city.py"
+
+
+rule simulate_drive:
+    input:
+        city=city_of,
+    output:
+        directory("results/drives/{seq}"),
+    log:
+        "results/logs/simulate_drive/{seq}.log",
+    benchmark:
+        "results/benchmarks/simulate_drive/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=240,
+    params:
+        config=config,
+    script:
+        "../scripts/simulate_drive.py"
+
+
+rule check_drive:
+    input:
+        drive="results/drives/{seq}",
+    output:
+        "results/{seq}/drive_summary.json",
+    log:
+        "results/logs/check_drive/{seq}.log",
+    benchmark:
+        "results/benchmarks/check_drive/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../scripts/check_drive.py"
+
+
+rule plot_city:
+    input:
+        city="results/cities/{city}",
+        drives=drives_in_city,
+    output:
+        report(
+            "results/figures/city_{city}.png",
+            caption="../report/city_map.rst",
+            category="Synthetic city",
+        ),
+    log:
+        "results/logs/plot_city/{city}.log",
+    benchmark:
+        "results/benchmarks/plot_city/{city}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        config=config,
+    script:
+        "../scripts/plot_city.py"
