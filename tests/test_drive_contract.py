@@ -540,3 +540,12 @@ def test_reader_open_rejects_invalid_drive(drive):
     (drive / "gnss.parquet").unlink()
     with pytest.raises(DriveError, match="gnss.parquet"):
         RawDrive.open(drive)
+
+
+def test_command_line_validator_names_the_offending_file(drive, capsys):
+    from xdmap.drive.validate import main
+
+    assert main([str(drive)]) == 0
+    (drive / "lidar" / "000001.npz").unlink()
+    assert main([str(drive)]) == 1
+    assert "lidar/000001.npz" in capsys.readouterr().err

@@ -28,3 +28,12 @@ def test_pyproject_reads_the_pins_from_envs():
     text = (REPO / "pyproject.toml").read_text()
     assert 'dependencies = { file = ["envs/requirements.txt"] }' in text
     assert not re.search(r"^dependencies\s*=\s*\[", text, re.M)
+
+
+def test_readme_opens_with_the_two_commands_and_has_the_current_config_reference():
+    from xdmap.config import reference_markdown
+
+    text = (REPO / "README.md").read_text()
+    quick = text.split("## Quick start", 1)[1].split("```")[1]
+    assert [l.split("#")[0].strip() for l in quick.strip().splitlines()[1:]] == ["make run", "make test"]
+    assert reference_markdown() in text, "README config reference is stale: regenerate with python -m xdmap.config"

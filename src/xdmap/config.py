@@ -101,3 +101,40 @@ def load_config(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level, found {type(data).__name__}")
     return validate_config(data, source=str(path))
+
+
+def reference_markdown(schema: dict | None = None) -> str:
+    """The config reference (README) generated from the schema: key path, type, default, meaning."""
+    schema = load_schema() if schema is None else schema
+    defs = schema.get("$defs", {})
+    lines = ["| key | type | default | meaning |", "|---|---|---|---|"]
+
+    def resolve(node: dict) -> dict:
+        while "$ref" in node:
+            extra = {k: v for k, v in node.items() if k != "$ref"}
+            node = {**defs[node["$ref"].split("/")[-1]], **extra}
+        return node
+
+    def walk(node: dict, path: str) -> None:
+        node = resolve(node)
+        if path:
+            kind = node.get("type", "object")
+            kind = "/".join(kind) if isinstance(kind, list) else kind
+            default = f"`{node['default']}`" if "default" in node and node["default"] != {} else ""
+            text = " ".join(str(node.get("description", "")).split())
+            lines.append(f"| `{path}` | {kind} | {default} | {text} |")
+        for name, sub in node.get("properties", {}).items():
+            walk(sub, f"{path}.{name}" if path else name)
+        extra = node.get("additionalProperties")
+        if isinstance(extra, dict):
+            walk(extra, f"{path}.<id>")
+        items = node.get("items")
+        if isinstance(items, dict) and "properties" in resolve(items):
+            walk(items, f"{path}[]")
+
+    walk(schema, "")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(reference_markdown())

@@ -504,3 +504,26 @@ def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_tr
                      f"{n} uint32 labels ({4 * n} bytes), one per point of the scan", f"{label_bytes} bytes")
         total += n
     return total
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m xdmap.drive.validate DRIVE_DIR [--shallow]``: exit 0 and print the summary, or
+    exit 1 naming the first offending file and field."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(description="Check a raw drive folder against the XD-MAP contract.")
+    parser.add_argument("drive", type=Path)
+    parser.add_argument("--shallow", action="store_true", help="skip loading every scan and image")
+    args = parser.parse_args(argv)
+    try:
+        summary = validate_drive(args.drive, deep=not args.shallow)
+    except DriveError as err:
+        print(f"invalid drive: {err}", file=sys.stderr)
+        return 1
+    print(summary)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

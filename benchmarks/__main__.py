@@ -1,0 +1,12 @@
+"""Run every benchmark and print its figures: python -m benchmarks [name ...]."""
+
+import sys
+
+from benchmarks import bench_simulate
+
+BENCHMARKS = {"simulate": bench_simulate.main}
+
+if __name__ == "__main__":
+    names = sys.argv[1:] or list(BENCHMARKS)
+    for name in names:
+        BENCHMARKS[name]()

@@ -1,0 +1,59 @@
+"""Simulation speed at paper size (128 x 1812 LiDAR, 4096 x 1536 camera) and default size,
+on one core (Embree with nthreads=1). Goals: a paper-size scan <= 50 ms, a paper-size image <= 1 s."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from xdmap import seeding
+from xdmap.config import load_config
+from xdmap.sim import sensors
+from xdmap.sim.drive import Rig, city_from_config
+from xdmap.sim.scene import MovingCars, Scene
+from xdmap.sim.trajectory import drive
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _time(fn, repeats: int) -> tuple[float, object]:
+    fn()  # warm-up
+    best, out = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main() -> None:
+    default = load_config(REPO / "config" / "config.yaml")
+    paper = load_config(REPO / "config" / "paper.yaml")
+    city = city_from_config("town", default)
+    spec = default["sequences"]["seq1"]
+    trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
+    scene = Scene(city, MovingCars.from_city(city, set(trajectory.edges))[0])
+    times = np.linspace(2.0, trajectory.duration - 2.0, 5)
+    print(f"simulate: city 'town' with {scene.n_triangles} static triangles, {len(scene.moving.ids)} moving cars; "
+          f"best of 5 frames along seq1, nthreads=1")
+    for name, cfg in (("paper", paper), ("default", default)):
+        rig = Rig.from_config(cfg["sensors"])
+        rng = seeding.rng(0, "bench")
+        rays = rig.camera.pixel_rays()
+        scan_s, scan = _time(lambda: [sensors.lidar_scan(scene, rig.lidar, rig.T_vehicle_lidar, trajectory, t,
+                                                         rig.lidar_noise, rng, 1) for t in times], 2)
+        image_s, _ = _time(lambda: [sensors.camera_image(scene, rig.camera, rays, rig.T_vehicle_camera, trajectory, t,
+                                                         rig.camera_noise_dn, rng, 1) for t in times], 1)
+        per_scan, per_image = scan_s / len(times), image_s / len(times)
+        h, w = rig.lidar.shape
+        print(f"  {name:8s} LiDAR {h}x{w} ({h * w / 1e3:.0f}k rays, {np.mean([len(s[0]) for s in scan]) / 1e3:.0f}k returns):"
+              f" {per_scan * 1e3:7.1f} ms/scan  ({1 / per_scan:6.1f} scans/s)")
+        print(f"  {name:8s} camera {rig.camera.width}x{rig.camera.height}: {per_image * 1e3:7.1f} ms/image"
+              f" ({1 / per_image:6.1f} images/s); frame (scan + image) {1 / (per_scan + per_image):6.2f} frames/s")
+    print("  goals (paper size, one core): scan <= 50 ms, image <= 1000 ms")
+
+
+if __name__ == "__main__":
+    main()
