@@ -77,6 +77,18 @@ def camera_file(frame: int) -> str:
     return f"camera/{frame:06d}.png"
 
 
+def truth_points_file(frame: int) -> str:
+    return f"truth/points/{frame:06d}.npz"
+
+
+def truth_label_file(frame: int) -> str:
+    return f"truth/semantickitti/{frame:06d}.label"
+
+
+def truth_camera_ids_file(frame: int) -> str:
+    return f"truth/camera_ids/{frame:06d}.png"
+
+
 @dataclass(frozen=True, eq=False)
 class Scan:
     """One raw LiDAR sweep; arrays as documented in the module docstring."""

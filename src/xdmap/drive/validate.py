@@ -26,7 +26,7 @@ import yaml
 
 from xdmap import io
 from xdmap.drive import format as fmt
-from xdmap.drive.format import DriveError, DriveMeta, Scan
+from xdmap.drive.format import DriveError, DriveMeta, Scan, truth_camera_ids_file, truth_label_file, truth_points_file
 from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
 from xdmap.geometry.spherical import SphericalLidar
@@ -45,18 +45,6 @@ SECTION_KEYS = {
 }
 
 TRUTH_POSES_COLUMNS = {"frame": "int64", **fmt.POSE_COLUMNS}
-
-
-def truth_points_file(frame: int) -> str:
-    return f"truth/points/{frame:06d}.npz"
-
-
-def truth_label_file(frame: int) -> str:
-    return f"truth/semantickitti/{frame:06d}.label"
-
-
-def truth_camera_ids_file(frame: int) -> str:
-    return f"truth/camera_ids/{frame:06d}.png"
 
 
 @dataclass(frozen=True)

@@ -53,13 +53,13 @@ class DriveWriter:
 
     def add_truth_frame(self, frame: int, semantic: np.ndarray, instance: np.ndarray, obj: np.ndarray,
                         camera_ids: np.ndarray) -> None:
-        io.save_npz(self.root / "truth" / "points" / f"{frame:06d}.npz", semantic=semantic, instance=instance, object=obj)
+        io.save_npz(self.root / fmt.truth_points_file(frame), semantic=semantic, instance=instance, object=obj)
         if len(instance) and int(instance.max()) > 0xFFFF:
             raise ValueError(f"frame {frame}: instance id {int(instance.max())} does not fit the 16 bits of a SemanticKITTI label")
         label = (instance.astype(np.uint32) << 16) | semantic.astype(np.uint32)
-        with io.atomic_path(self.root / "truth" / "semantickitti" / f"{frame:06d}.label") as tmp:
+        with io.atomic_path(self.root / fmt.truth_label_file(frame)) as tmp:
             label.astype("<u4").tofile(tmp)
-        io.save_png(self.root / "truth" / "camera_ids" / f"{frame:06d}.png", camera_ids.astype(np.uint16))
+        io.save_png(self.root / fmt.truth_camera_ids_file(frame), camera_ids.astype(np.uint16))
 
     def write_table(self, name: str, table: pd.DataFrame) -> None:
         io.save_parquet(self.root / name, table)
