@@ -242,9 +242,11 @@ class Scene:
         Moving cars are intersected exactly at each column's own time, on candidate columns only:
         those whose azimuth falls within the car's angular extent seen from that column's origin."""
         hits = self._cast_static(origins[None, :, :], dirs, nthreads)
-        az = np.arctan2(dirs[..., 1], dirs[..., 0])
-        az_column = az[len(az) // 2]
-        az_spread = np.max(np.abs(np.angle(np.exp(1j * (az - az_column)))))  # 0 for an upright sensor
+        # azimuth per column from the middle row; the top and bottom rows bound how far the other
+        # rows stray from it (0 for an upright sensor, small for a tilted one)
+        az_rows = np.arctan2(dirs[[0, len(dirs) // 2, -1], :, 1], dirs[[0, len(dirs) // 2, -1], :, 0])
+        az_column = az_rows[1]
+        az_spread = np.max(np.abs(np.angle(np.exp(1j * (az_rows - az_column))))) + 1e-3
         step = 2.0 * np.pi / dirs.shape[1]
         for k in self._cars_near(origins[len(origins) // 2, :2], float(np.median(times)), max_range + 10.0):
             cxy, cyaw = self.moving.state(k, times)

@@ -50,7 +50,8 @@ def lidar_scan(scene: Scene, lidar: SphericalLidar, T_vehicle_lidar: np.ndarray,
     times = t_trigger + lidar.time_offset()  # [W]
     T_world_lidar = trajectory.poses(times) @ T_vehicle_lidar  # [W,4,4]
     dirs_lidar = lidar.directions()  # [H,W,3]
-    dirs_world = np.einsum("wij,hwj->hwi", T_world_lidar[:, :3, :3], dirs_lidar)
+    # per-column rotation as one batched matmul: [W,H,3] @ [W,3,3]^T (much faster than einsum)
+    dirs_world = np.matmul(dirs_lidar.transpose(1, 0, 2), T_world_lidar[:, :3, :3].transpose(0, 2, 1)).transpose(1, 0, 2)
     hits = scene.cast_sweep(T_world_lidar[:, :3, 3], dirs_world, times, lidar.max_range_m, nthreads=nthreads)
     rng_noise = rng.normal(0.0, noise.range_sigma_m, hits.distance.shape)
     keep_draw = rng.random(hits.distance.shape) >= noise.dropout
@@ -59,7 +60,7 @@ def lidar_scan(scene: Scene, lidar: SphericalLidar, T_vehicle_lidar: np.ndarray,
     valid = np.isfinite(hits.distance) & (measured >= lidar.min_range_m) & (measured <= lidar.max_range_m) & keep_draw
     ring, column = np.nonzero(valid)
     obj = hits.object[valid]
-    cos_incidence = np.abs(np.einsum("ni,ni->n", hits.normal[valid], dirs_world[valid]))
+    cos_incidence = np.abs((hits.normal[valid] * dirs_world[valid]).sum(axis=1))
     intensity = np.clip(_REFLECTIVITY[scene.kind_of[obj]] * (0.3 + 0.7 * cos_incidence) + intensity_noise[valid], 0.0, 1.0)
     scan = Scan(
         xyz=(dirs_lidar[valid] * measured[valid, None]).astype(np.float32),
@@ -82,11 +83,12 @@ def camera_image(scene: Scene, camera: PinholeCamera, rays_cam: np.ndarray, T_ve
     dirs = rays_cam @ T_world_camera[:3, :3].T
     hits = scene.cast_at(T_world_camera[:3, 3], dirs, t_trigger, max_range, nthreads=nthreads)
     hit = np.isfinite(hits.distance)
-    shade = 0.35 + 0.65 * np.abs(hits.normal @ SUN)
-    albedo = _ALBEDO[scene.kind_of[hits.object]].astype(np.float64)
-    sky = SKY * (0.85 + 0.15 * (1.0 - np.clip(dirs[..., 2:3], 0.0, 1.0)))
+    # shading in float32: a paper-size image has 19 M channel values
+    shade = (0.35 + 0.65 * np.abs(hits.normal @ SUN)).astype(np.float32)
+    albedo = _ALBEDO[scene.kind_of[hits.object]].astype(np.float32)
+    sky = (SKY * (0.85 + 0.15 * (1.0 - np.clip(dirs[..., 2:3], 0.0, 1.0)))).astype(np.float32)
     rgb = np.where(hit[..., None], albedo * shade[..., None], sky)
-    rgb += rng.normal(0.0, noise_dn, rgb.shape)
+    rgb += np.float32(noise_dn) * rng.standard_normal(rgb.shape, dtype=np.float32)
     return np.clip(np.rint(rgb), 0, 255).astype(np.uint8), np.where(hit, hits.object, 0).astype(np.uint16)
 
 
