@@ -95,9 +95,6 @@ class City:
     def node_index(self, i: int, j: int) -> int:
         return int(i * self.params.ny + j)
 
-    def objects_of(self, *classes: int) -> pd.DataFrame:
-        return self.objects[self.objects["label"].isin(classes)]
-
     def save(self, folder: str | Path) -> None:
         folder = Path(folder)
         io.save_parquet(folder / "nodes.parquet", self.nodes)
@@ -131,8 +128,9 @@ def build_city(name: str, params: CityParams, rng: np.random.Generator) -> City:
     objects = pd.concat([objects, car_rows], ignore_index=True)[OBJECT_COLUMNS]
     objects = objects.astype({"id": "int64", "label": "uint8", "instance": "int64"})
     counts = objects["kind"].value_counts().to_dict()
-    log.info("city %s: %d junctions, %d roads (%.2f km), objects %s", name, len(nodes), len(edges),
-             edges["length"].sum() / 1000.0, dict(sorted(counts.items())))
+    log.info("city %s: %d junctions, %d roads (%.2f km), objects %s; %d placements refused (too close to "
+             "another object, or a facade reaching a road)", name, len(nodes), len(edges),
+             edges["length"].sum() / 1000.0, dict(sorted(counts.items())), placer.rejected)
     return City(name, params, nodes, edges, polylines, objects, moving)
 
 
