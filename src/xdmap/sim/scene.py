@@ -117,8 +117,8 @@ class MovingCars:
         return xy, np.arctan2(t[..., 1], t[..., 0])
 
 
-def ray_box(origins: np.ndarray, dirs: np.ndarray, centre_xy: np.ndarray, yaw: np.ndarray, size: np.ndarray,
-            normals: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def ray_box(origins: np.ndarray, dirs: np.ndarray, centre_xy: np.ndarray, yaw: np.ndarray,
+            size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Slab test of rays against an upright box (bottom centre, yaw, [length, width, height]).
 
     Arrays broadcast over leading dimensions: origins/dirs [..., 3], centre_xy [..., 2], yaw [...].
@@ -142,7 +142,7 @@ def ray_box(origins: np.ndarray, dirs: np.ndarray, centre_xy: np.ndarray, yaw: n
     hit = (t_near <= t_far) & (t_near > 0.0)
     dist = np.where(hit, t_near, np.inf)
     normal = np.zeros(dist.shape + (3,))
-    if normals and np.any(hit):
+    if np.any(hit):
         axis = np.argmax(np.minimum(t1, t2), axis=-1)
         local = np.zeros(dist.shape + (3,))
         np.put_along_axis(local, axis[..., None], -np.sign(np.take_along_axis(d, axis[..., None], -1)), axis=-1)
@@ -195,10 +195,14 @@ class Scene:
         self.instance_of = np.zeros_like(self.kind_of)
         self.instance_of[city.objects["id"].to_numpy()] = city.objects["instance"].to_numpy()
 
-    def _cast_static(self, origins: np.ndarray, dirs: np.ndarray, nthreads: int) -> Hits:
-        shape = dirs.shape[:-1]
-        rays = np.concatenate([np.broadcast_to(origins, dirs.shape), dirs], axis=-1).reshape(-1, 6).astype(np.float32)
-        out = self.raycaster.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)
+    @staticmethod
+    def _rays(origins: np.ndarray, dirs: np.ndarray) -> o3d.core.Tensor:
+        """[N,6] float32 Open3D rays, built once per cast and shared by every scene cast against."""
+        rays = np.concatenate([np.broadcast_to(origins, dirs.shape), dirs], axis=-1).reshape(-1, 6)
+        return o3d.core.Tensor(rays.astype(np.float32))
+
+    def _cast_static(self, rays: o3d.core.Tensor, shape: tuple[int, ...], nthreads: int) -> Hits:
+        out = self.raycaster.cast_rays(rays, nthreads=nthreads)
         dist = out["t_hit"].numpy().astype(np.float64).reshape(shape)
         hit = np.isfinite(dist)
         prim = out["primitive_ids"].numpy().reshape(shape).astype(np.int64)
@@ -213,7 +217,8 @@ class Scene:
     def cast_at(self, origin: np.ndarray, dirs: np.ndarray, t: float, max_range: float, nthreads: int = 0) -> Hits:
         """Rays from one origin [3] along dirs [..., 3] at one instant (a global-shutter camera).
         Moving cars in range are meshed at time t into a second Embree scene."""
-        hits = self._cast_static(origin, dirs, nthreads)
+        rays = self._rays(origin, dirs)
+        hits = self._cast_static(rays, dirs.shape[:-1], nthreads)
         near = self._cars_near(np.asarray(origin)[:2], t, max_range + 10.0)
         if not near:
             return hits
@@ -225,8 +230,7 @@ class Scene:
                                   yaw=float(yaw))
             v, tri = object_mesh(row, self.templates)
             cars.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(tri.astype(np.uint32)))
-        rays = np.concatenate([np.broadcast_to(origin, dirs.shape), dirs], axis=-1).reshape(-1, 6).astype(np.float32)
-        out = cars.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)
+        out = cars.cast_rays(rays, nthreads=nthreads)
         d = out["t_hit"].numpy().astype(np.float64).reshape(hits.distance.shape)
         nearer = d < hits.distance
         owner = np.array([self.moving.ids[k] for k in near], dtype=np.int64)
@@ -241,7 +245,7 @@ class Scene:
         """A rolling-shutter sweep: column w fires from origins [W,3] along dirs [H,W,3] at times [W].
         Moving cars are intersected exactly at each column's own time, on candidate columns only:
         those whose azimuth falls within the car's angular extent seen from that column's origin."""
-        hits = self._cast_static(origins[None, :, :], dirs, nthreads)
+        hits = self._cast_static(self._rays(origins[None, :, :], dirs), dirs.shape[:-1], nthreads)
         # azimuth per column from the middle row; the top and bottom rows bound how far the other
         # rows stray from it (0 for an upright sensor, small for a tilted one)
         az_rows = np.arctan2(dirs[[0, len(dirs) // 2, -1], :, 1], dirs[[0, len(dirs) // 2, -1], :, 0])
