@@ -84,6 +84,13 @@ def _check_references(config: dict, source: str) -> None:
     for k, area in enumerate(config["split"]["test_areas"]):
         if area["city"] not in cities:
             raise ConfigError(f"{source}: split.test_areas.{k}.city: unknown city '{area['city']}' (expected one of: {', '.join(cities)})")
+    detector = config["detector"]
+    if detector["kind"] == "mask2former" and detector["mask2former"]["checkpoint"] is None:
+        raise ConfigError(f"{source}: detector.mask2former.checkpoint: expected a local checkpoint directory "
+                          "(detector.kind is mask2former)")
+    if detector["kind"] == "imported" and None in (detector["imported"]["json"], detector["imported"]["png_dir"]):
+        raise ConfigError(f"{source}: detector.imported.json and png_dir: expected paths with {{seq}} "
+                          "(detector.kind is imported)")
     lidar = config["sensors"]["lidar"]
     if lidar["elevations_deg"] is None and lidar["fov_up_deg"] <= lidar["fov_down_deg"]:
         raise ConfigError(f"{source}: sensors.lidar.fov_up_deg: expected > fov_down_deg ({lidar['fov_down_deg']})")

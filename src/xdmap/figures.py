@@ -49,3 +49,39 @@ def city_map(city: City, routes: dict[str, pd.DataFrame], test_areas: list[dict]
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
+
+
+SPLIT_COLOURS = {"train": "#2b6cb0", "buffer": "#a0aec0", "test": "#e53e3e"}
+
+
+def split_map(split: pd.DataFrame, areas: list, buffer_m: float, path: str | Path) -> None:
+    """The geographic split (like the paper's Fig. 7): every frame's estimated position coloured
+    by its split, one panel per city, with the test polygons and their buffer distance."""
+    cities = sorted(split["city"].unique())
+    fig, axes = plt.subplots(1, len(cities), figsize=(8 * len(cities), 7), dpi=120, squeeze=False)
+    for ax, city in zip(axes[0], cities):
+        part = split[split["city"] == city]
+        for name, colour in SPLIT_COLOURS.items():
+            rows = part[part["split"] == name]
+            ax.scatter(rows["x"], rows["y"], s=4, color=colour, label=f"{name} ({len(rows)} frames)", zorder=2)
+        evaluated = part[part["evaluate"]]
+        ax.scatter(evaluated["x"], evaluated["y"], s=14, facecolors="none", edgecolors="k", lw=0.6,
+                   label=f"evaluated ({len(evaluated)})", zorder=3)
+        for area in (a for a in areas if a.city == city):
+            poly = np.vstack([area.polygon, area.polygon[:1]])
+            ax.plot(poly[:, 0], poly[:, 1], "k-", lw=1.2, zorder=4)
+            # the buffer outline: points at buffer_m from the polygon
+            lo, hi = area.polygon.min(0) - buffer_m - 5, area.polygon.max(0) + buffer_m + 5
+            gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 200), np.linspace(lo[1], hi[1], 200))
+            d = area.distance(np.stack([gx.ravel(), gy.ravel()], axis=1)).reshape(gx.shape)
+            ax.contour(gx, gy, d, levels=[buffer_m], colors="0.4", linestyles="--", linewidths=0.8, zorder=1)
+            ax.text(poly[:, 0].mean(), poly[:, 1].max() + 3, f"test area {area.name}", ha="center", fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(f"Split in city '{city}' (dashed: buffer of {buffer_m:g} m)")
+        ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)

@@ -7,4 +7,6 @@ def final_targets_for(config: dict) -> list[str]:
     targets = ["results/config.yaml"]
     targets += [f"results/{seq}/drive_summary.json" for seq in config["sequences"]]
     targets += [f"results/figures/city_{city}.png" for city in config["cities"]]
+    targets += [f"results/{seq}/detections.parquet" for seq in config["sequences"]]
+    targets += ["results/tables/pose_quality.csv", "results/split.parquet", "results/figures/split.png"]
     return targets

@@ -32,6 +32,8 @@ properties:
     additionalProperties: {$ref: "#/$defs/sequence"}
   sensors: {$ref: "#/$defs/sensors"}
   split: {$ref: "#/$defs/split"}
+  detector: {$ref: "#/$defs/detector", default: {}}
+  poses: {$ref: "#/$defs/poses", default: {}}
   training: {$ref: "#/$defs/training"}
 
 $defs:
@@ -215,6 +217,88 @@ $defs:
               items: {$ref: "#/$defs/xy"}
       buffer_m: {type: number, minimum: 0, maximum: 10000, default: 100, description: Frames closer than this to a test area (but outside) are buffer, unused.}
       eval_every: {type: integer, minimum: 1, maximum: 1000, default: 5, description: Evaluate every n-th test frame.}
+  class_map:
+    type: object
+    description: "Detector label name -> our class (pole, traffic_light, traffic_sign); names compare without case, spaces or punctuation."
+    additionalProperties: {type: string, enum: [pole, traffic_light, traffic_sign]}
+  detector:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: The camera instance detector (DESIGN section 4) writing results/{seq}/detections.parquet.
+    properties:
+      kind: {type: string, enum: [simulated, mask2former, imported], default: simulated, description: "Which detector: simulated (synthetic drives; truth ids plus an error model), mask2former (a local transformers checkpoint) or imported (COCO panoptic PNG + JSON)."}
+      simulated:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Error model of the simulated network.
+        properties:
+          miss_rate: {type: number, minimum: 0, maximum: 1, default: 0.03, description: Share of large objects missed.}
+          half_area_px: {type: number, minimum: 0, default: 30, description: "Visible area (px) at which half of the objects are missed; misses grow as objects get small."}
+          border_px: {type: integer, minimum: 0, maximum: 100, default: 3, description: Pixels lost at the image border by objects touching it.}
+          border_miss_rate: {type: number, minimum: 0, maximum: 1, default: 0.3, description: Share of objects touching the border that are missed.}
+          boundary_px: {type: number, minimum: 0, maximum: 20, default: 0.7, description: 1-sigma of the mask boundary noise (px).}
+          confusion_rate: {type: number, minimum: 0, maximum: 1, default: 0.02, description: Share of detections given another of the three classes.}
+          false_positive_rate: {type: number, minimum: 0, maximum: 1, default: 0.05, description: Share of visible look-alikes (tree trunks, bollards) detected as poles.}
+          min_area_px: {type: integer, minimum: 1, default: 4, description: Masks smaller than this after the noise are dropped.}
+      mask2former:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Mask2Former (transformers) from a local checkpoint directory; nothing is downloaded.
+        properties:
+          checkpoint: {type: ["string", "null"], default: null, description: "Directory written by save_pretrained (config.json, weights, preprocessor_config.json)."}
+          device: {type: string, pattern: "^(cpu|cuda(:[0-9]+)?)$", default: cpu, description: "cpu or cuda[:n]."}
+          score_threshold: {type: number, minimum: 0, maximum: 1, default: 0.5, description: Minimum instance score.}
+          mask_threshold: {type: number, minimum: 0, maximum: 1, default: 0.5, description: Mask probability threshold.}
+          class_map: {anyOf: [{$ref: "#/$defs/class_map"}, {type: "null"}], type: ["object", "null"], default: null, description: "Checkpoint label -> our class; null: the Mapillary Vistas names (pole, utility pole, traffic light, traffic sign front/back)."}
+      imported:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Precomputed masks in COCO panoptic format.
+        properties:
+          json: {type: ["string", "null"], default: null, description: "COCO panoptic JSON per sequence; {seq} is replaced by the sequence id."}
+          png_dir: {type: ["string", "null"], default: null, description: "Folder of its PNGs; {seq} is replaced by the sequence id."}
+          class_map: {$ref: "#/$defs/class_map", default: {pole: pole, traffic light: traffic_light, traffic sign: traffic_sign}, description: Category name -> our class.}
+  poses:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Pose estimation (LiDAR odometry + GNSS in a GTSAM graph) writing results/{seq}/poses.parquet.
+    properties:
+      icp:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: LiDAR odometry, point-to-plane ICP (Open3D) against a local map of recent deskewed scans.
+        properties:
+          voxel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.25, description: Voxel size of the downsampled scans (m).}
+          max_correspondence_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.0, description: Largest point-to-map distance of a correspondence (m).}
+          normal_radius_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.2, description: Radius of the normal estimation in the local map (m).}
+          max_iterations: {type: integer, minimum: 1, maximum: 1000, default: 30, description: ICP iterations per registration.}
+          robust_kernel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.2, description: Scale of the Tukey loss (m).}
+          deskew_iterations: {type: integer, minimum: 1, maximum: 10, default: 2, description: Deskew-and-register rounds per scan, each with the refined motion.}
+          local_map_scans: {type: integer, minimum: 1, maximum: 100, default: 5, description: Recent scans in the local map.}
+          min_points: {type: integer, minimum: 3, default: 200, description: Scans with fewer points are not registered; the wheel odometry bridges them.}
+          min_fitness: {type: number, minimum: 0, maximum: 1, default: 0.5, description: ICP inlier fraction below which a registration is rejected (wheel odometry instead).}
+      fusion:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Batch factor graph (GTSAM, Levenberg-Marquardt) of odometry and GNSS.
+        properties:
+          lidar_sigma_trans_m: {type: number, exclusiveMinimum: 0, default: 0.005, description: 1-sigma per axis of a LiDAR odometry step's translation (m).}
+          lidar_sigma_rot_deg: {type: number, exclusiveMinimum: 0, default: 0.01, description: 1-sigma per axis of a LiDAR odometry step's rotation (deg).}
+          fallback_sigma_trans_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: 1-sigma of a step guessed at constant velocity (no scan, no wheel odometry) (m).}
+          fallback_sigma_rot_deg: {type: number, exclusiveMinimum: 0, default: 2.0, description: The same for its rotation (deg).}
+          gnss_huber_k: {type: number, exclusiveMinimum: 0, default: 1.345, description: Huber threshold of the GNSS factors, in stated sigmas.}
+          gnss_bias_sigma_m: {type: number, minimum: 0, default: 0.5, description: "Stationary 1-sigma of the receiver's slowly wandering bias per axis (m), modelled as a Gauss-Markov state; 0: no bias states."}
+          gnss_bias_tau_s: {type: number, exclusiveMinimum: 0, default: 60, description: Correlation time of that bias (s).}
+          level_sigma_deg: {type: number, exclusiveMinimum: 0, default: 0.2, description: "1-sigma of the roll/pitch prior around level (the attitude reference); with positions alone roll about a straight road is unobservable. Raise it for hilly drives."}
+          gnss_max_offset_s: {type: number, exclusiveMinimum: 0, default: 0.5, description: A fix farther than this in time from every frame is not used (s).}
+          max_iterations: {type: integer, minimum: 1, default: 100, description: Levenberg-Marquardt iterations.}
   training:
     type: object
     additionalProperties: false

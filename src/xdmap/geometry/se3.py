@@ -8,7 +8,7 @@ are scalar-last ``(qx, qy, qz, qw)``, as scipy writes them.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 RIGID_TOLERANCE = 1e-6
 
@@ -115,7 +115,11 @@ def interpolate(times: np.ndarray, poses: np.ndarray, query: np.ndarray) -> np.n
     idx = np.clip(np.searchsorted(times, query, side="right") - 1, 0, len(times) - 2)
     w = (query - times[idx]) / (times[idx + 1] - times[idx])
     xyz = (1.0 - w)[:, None] * poses[idx, :3, 3] + w[:, None] * poses[idx + 1, :3, 3]
-    rotations = Slerp(times, Rotation.from_matrix(poses[:, :3, :3]))(query)
+    # slerp on the bracketing pairs only: R_i exp(w log(R_i^T R_i+1)); building a Slerp over a
+    # long series for every query costs more than the interpolation itself
+    r0 = Rotation.from_matrix(poses[idx, :3, :3])
+    step = r0.inv() * Rotation.from_matrix(poses[idx + 1, :3, :3])
+    rotations = r0 * Rotation.from_rotvec(w[:, None] * step.as_rotvec())
     return make(rotations.as_matrix(), xyz)
 
 

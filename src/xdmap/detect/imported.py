@@ -1,0 +1,105 @@
+"""Precomputed instance masks in COCO panoptic format (PNG + JSON), e.g. from another network.
+
+Per sequence: ``json`` (a COCO panoptic annotation file) and ``png_dir`` (its PNGs), both
+paths with ``{seq}`` replaced by the sequence id. An image belongs to a frame by its
+``file_name`` stem (``000012.jpg`` -> frame 12). Segment ids are encoded in the PNG as
+id = R + 256 G + 256^2 B (panopticapi). Categories map onto our classes by name through
+``class_map``; a segment may carry a ``score`` (default 1.0).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from xdmap import io
+from xdmap.detect.base import Detection, DetectionError, register
+from xdmap.detect.mask2former import CLASS_IDS, normalise
+from xdmap.drive import RawDrive
+
+log = logging.getLogger(__name__)
+
+
+def rgb_to_id(rgb: np.ndarray) -> np.ndarray:
+    rgb = rgb.astype(np.int64)
+    return rgb[..., 0] + 256 * rgb[..., 1] + 256 * 256 * rgb[..., 2]
+
+
+def id_to_rgb(ids: np.ndarray) -> np.ndarray:
+    ids = np.asarray(ids, dtype=np.int64)
+    return np.stack([ids % 256, ids // 256 % 256, ids // 65536 % 256], axis=-1).astype(np.uint8)
+
+
+class ImportedDetector:
+    name = "imported"
+
+    def __init__(self, json_path: str | Path, png_dir: str | Path, class_map: dict[str, str],
+                 image_shape: tuple[int, int]):
+        self.json_path, self.png_dir, self.shape = Path(json_path), Path(png_dir), image_shape
+        try:
+            data = json.loads(self.json_path.read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise DetectionError(f"{self.json_path}: expected a COCO panoptic JSON file ({err})") from err
+        for key in ("annotations", "categories"):
+            if not isinstance(data.get(key), list):
+                raise DetectionError(f"{self.json_path}: field '{key}': expected a list")
+        wanted = {normalise(k): v for k, v in class_map.items()}
+        unknown = sorted({v for v in wanted.values() if v not in CLASS_IDS})
+        if unknown:
+            raise DetectionError(f"detector.imported.class_map: unknown class(es) {unknown} (expected one of: {', '.join(CLASS_IDS)})")
+        self.category = {int(c["id"]): CLASS_IDS[wanted[normalise(c["name"])]]
+                         for c in data["categories"] if normalise(c["name"]) in wanted}
+        if not self.category:
+            names = ", ".join(sorted(str(c.get("name")) for c in data["categories"])[:40])
+            raise DetectionError(f"{self.json_path}: field 'categories': no category maps to pole, traffic_light or "
+                                 f"traffic_sign through detector.imported.class_map (categories: {names})")
+        self.by_frame: dict[int, dict] = {}
+        for k, ann in enumerate(data["annotations"]):
+            stem = Path(str(ann.get("file_name", ""))).stem
+            if not stem.isdigit():
+                raise DetectionError(f"{self.json_path}: field 'annotations[{k}].file_name': expected a frame "
+                                     f"number as the file stem (e.g. 000012.png), found {ann.get('file_name')!r}")
+            self.by_frame[int(stem)] = ann
+        self.skipped = {"unmapped_category": 0, "no_pixels": 0}
+
+    def detect(self, frame: int, image: np.ndarray) -> list[Detection]:
+        ann = self.by_frame.get(frame)
+        if ann is None:
+            return []
+        png = self.png_dir / ann["file_name"]
+        if png.suffix.lower() != ".png":
+            png = png.with_suffix(".png")
+        try:
+            rgb = io.load_png(png)
+        except (OSError, ValueError) as err:
+            raise DetectionError(f"{png}: expected a panoptic PNG ({err})") from err
+        if rgb.ndim != 3 or rgb.shape[:2] != self.shape:
+            raise DetectionError(f"{png}: field 'image': expected an RGB PNG of the camera's size {self.shape}, "
+                                 f"found shape {rgb.shape} (masks would lie outside the image)")
+        ids = rgb_to_id(rgb)
+        out = []
+        for seg in ann.get("segments_info", []):
+            label = self.category.get(int(seg["category_id"]))
+            if label is None:
+                self.skipped["unmapped_category"] += 1
+                continue
+            mask = ids == int(seg["id"])
+            if not mask.any():
+                self.skipped["no_pixels"] += 1
+                log.warning("%s: segment %s has no pixels in the PNG; skipped", png, seg["id"])
+                continue
+            out.append(Detection(label, float(seg.get("score", 1.0)), mask))
+        return out
+
+
+@register("imported")
+def _factory(section: dict, drive: RawDrive, seed: int) -> ImportedDetector:
+    cfg = section["imported"]
+    if cfg["json"] is None or cfg["png_dir"] is None:
+        raise DetectionError("config: detector.imported.json and png_dir: expected paths (with {seq}), found none")
+    seq = drive.meta.sequence
+    return ImportedDetector(cfg["json"].format(seq=seq), cfg["png_dir"].format(seq=seq), cfg["class_map"],
+                            (drive.meta.camera.height, drive.meta.camera.width))
