@@ -48,3 +48,14 @@ def straight_trajectory(speed: float, duration: float, x0: float = 0.0) -> Traje
 @pytest.fixture(scope="session")
 def city_params(ci_config) -> CityParams:
     return CityParams.from_config(ci_config["cities"]["tiny"])
+
+
+@pytest.fixture(scope="session")
+def ci_drive(ci_config, tmp_path_factory) -> Path:
+    """The ci_a synthetic drive of config/ci.yaml (16x256 LiDAR, 192x72 camera, ~56 frames)."""
+    from xdmap.sim.drive import Rig, city_from_config, simulate_sequence
+
+    spec = ci_config["sequences"]["ci_a"]
+    return simulate_sequence("ci_a", city_from_config("tiny", ci_config), [tuple(r) for r in spec["route"]],
+                             spec["speed_mps"], Rig.from_config(ci_config["sensors"]), ci_config["seed"],
+                             tmp_path_factory.mktemp("drives") / "ci_a")

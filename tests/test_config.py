@@ -46,6 +46,13 @@ def test_paper_config_has_the_paper_sensor_sizes():
         (lambda c: c["split"].pop("test_areas"), "split: 'test_areas' is a required property"),
         (lambda c: c["split"]["test_areas"][0].update(polygon=[[0, 0], [1, 1]]), "split.test_areas.0.polygon: [[0, 0], [1, 1]] is too short"),
         (lambda c: c["sensors"]["lidar"].update(fov_up_deg=-30), "sensors.lidar.fov_up_deg: expected > fov_down_deg"),
+        (lambda c: c.__setitem__("detector", {"kind": "yolo"}), "detector.kind: 'yolo' is not one of"),
+        (lambda c: c.__setitem__("detector", {"kind": "mask2former"}), "detector.mask2former.checkpoint: expected a local"),
+        (lambda c: c.__setitem__("detector", {"kind": "imported"}), "detector.imported.json and png_dir: expected paths"),
+        (lambda c: c.__setitem__("detector", {"simulated": {"miss_rate": 1.5}}), "detector.simulated.miss_rate: 1.5 is greater"),
+        (lambda c: c.__setitem__("detector", {"mask2former": {"class_map": {"Pole": "lamp"}}}),
+         "detector.mask2former.class_map"),
+        (lambda c: c.__setitem__("poses", {"icp": {"voxel": 0.3}}), "poses.icp.voxel: unknown key (expected one of:"),
     ],
 )
 def test_bad_config_is_rejected_naming_the_key(edit, message):

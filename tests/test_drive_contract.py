@@ -140,7 +140,7 @@ def test_valid_drive_summary(pristine):
     n_points = sum(len(s) for s in written["scans"].values())
     xy = written["gnss"][["x", "y"]].to_numpy()
     assert summary == DriveSummary(sequence="unit-test", n_frames=3, duration_s=pytest.approx(0.2),
-                                   n_points=n_points, length_m=pytest.approx(np.hypot(*np.diff(xy, axis=0).T).sum()),
+                                   n_points=n_points, n_empty_scans=0, length_m=pytest.approx(np.hypot(*np.diff(xy, axis=0).T).sum()),
                                    synthetic=True)
     assert validate_drive(path, deep=False).n_points == -1
 
@@ -375,7 +375,6 @@ SCAN_CASES = {
     "NaN in xyz": (_nan("xyz", 5), "xyz", ["finite", "5 NaN"]),
     "NaN in intensity": (_nan("intensity", 2), "intensity", ["finite", "2 NaN"]),
     "NaN in t": (_nan("t", 1), "t", ["1 NaN"]),
-    "zero points": (_drop_points, "xyz", ["at least one point", "N = 0"]),
     "point time outside sweep": (_replace("t", lambda t: t + np.where(np.arange(len(t)) == 7, 0.06, 0.0)), "t",
                                  ["within the sweep", "1 of", "t[7]"]),
     "ring out of range": (_replace("ring", lambda r: np.where(np.arange(len(r)) == 3, 4, r).astype(np.uint16)), "ring",
@@ -399,6 +398,18 @@ def test_bad_scan(drive, case):
     with pytest.raises(DriveError) as info:
         RawDrive.open(drive).scan(1)  # ... but the reader checks each scan it loads
     assert (info.value.file, info.value.field) == ("lidar/000001.npz", field)
+
+
+def test_empty_scan_is_valid_and_counted(drive):
+    """A sensor can drop a sweep: the contract accepts N = 0 and the summary counts it."""
+    io.save_npz(drive / "lidar" / "000001.npz", **_drop_points(load_arrays(drive / "lidar" / "000001.npz")))
+    io.save_npz(drive / "truth" / "points" / "000001.npz",
+                **_drop_points(load_arrays(drive / "truth" / "points" / "000001.npz")))
+    (drive / "truth" / "semantickitti" / "000001.label").write_bytes(b"")
+    summary = validate_drive(drive, deep=True)
+    assert summary.n_empty_scans == 1
+    assert len(RawDrive.open(drive).scan(1)) == 0
+    assert validate_drive(drive, deep=False).n_empty_scans == -1
 
 
 @pytest.mark.parametrize("name", ["lidar/000002.npz", "truth/points/000000.npz"])

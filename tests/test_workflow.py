@@ -38,7 +38,12 @@ def run(tmp_path_factory):
 
 def test_outputs_are_exactly_the_expected_ones(run):
     assert sorted(p.name for p in (run / "results").iterdir()) == sorted(
-        ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks"])
+        ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split.parquet", "tables"])
+    for seq in ("ci_a", "ci_b"):
+        assert sorted(p.name for p in (run / "results" / seq).iterdir()) == sorted(
+            ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json"])
+    assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == ["pose_quality.csv", "pose_quality.md"]
+    assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == ["city_tiny.png", "split.png"]
     assert sorted(p.name for p in (run / "results" / "drives").iterdir()) == ["ci_a", "ci_b"]
     assert not list((run / "results").rglob("*.tmp*")), "temporary files left behind"
 
@@ -75,6 +80,59 @@ def test_city_objects_and_figure(run):
     pd.testing.assert_frame_equal(stored, city.objects)
     image = io.load_png(run / "results" / "figures" / "city_tiny.png")
     assert image.shape[0] > 400 and image.shape[1] > 400 and image.std() > 10
+
+
+def test_poses_match_the_truth_and_the_quality_table(run):
+    import pandas as pd
+
+    from xdmap.poses.estimate import load_poses
+    from xdmap.poses.quality import pose_quality
+
+    table = pd.read_csv(run / "results" / "tables" / "pose_quality.csv")
+    assert list(table["sequence"]) == ["ci_a", "ci_b", "all"]
+    for seq in ("ci_a", "ci_b"):
+        poses, _ = load_poses(run / "results" / seq / "poses.parquet")
+        raw = RawDrive.open(run / "results" / "drives" / seq)
+        assert list(poses["frame"]) == list(raw.frames["frame"])
+        q = pose_quality(RawDrive.poses_matrix(poses)[1], RawDrive.poses_matrix(raw.truth_poses())[1])
+        row = table[table["sequence"] == seq].iloc[0]
+        assert row["ate_aligned_trans_rmse_m"] == pytest.approx(q["ate_aligned_trans_rmse_m"], rel=1e-9)
+        assert q["ate_aligned_trans_rmse_m"] < 0.05 and q["rpe_trans_rmse_m"] < 0.03 and q["ate_trans_rmse_m"] < 2.0
+        assert (poses["motion"].iloc[1:] == "lidar").all()
+
+
+def test_detections_sit_on_true_objects(run):
+    from xdmap.detect.base import load_detections, mask_of
+
+    for seq in ("ci_a", "ci_b"):
+        detections = load_detections(run / "results" / seq / "detections.parquet")
+        raw = RawDrive.open(run / "results" / "drives" / seq)
+        objects = raw.truth_objects().set_index("id")
+        assert len(detections) > 20
+        on_class = []
+        for _, row in detections.iterrows():
+            ids = raw.camera_ids(int(row["frame"]))[mask_of(row)]
+            ids = ids[ids > 0]
+            on_class.append(len(ids) > 0 and (objects.loc[ids, "label"] == row["class"]).mean() > 0.5)
+        assert np.mean(on_class) > 0.85  # false positives and class confusion are a few percent
+
+
+def test_split_is_checked_and_follows_the_test_area(run):
+    import pandas as pd
+
+    from xdmap.split import check_split
+
+    split = pd.read_parquet(run / "results" / "split.parquet")
+    counts = split["split"].value_counts().to_dict()
+    assert counts["train"] > 0 and counts["test"] > 0
+    test = split[split["split"] == "test"]
+    assert test["x"].between(120, 170).all() and test["y"].between(40, 100).all()
+    assert check_split(split, 20.0)["test"] == counts["test"]
+    assert split.loc[split["evaluate"], "split"].eq("test").all()
+    assert int(split["evaluate"].sum()) == sum(
+        len(part[part["split"] == "test"].iloc[::5]) for _, part in split.groupby("sequence"))
+    image = io.load_png(run / "results" / "figures" / "split.png")
+    assert image.shape[0] > 400 and image.std() > 10
 
 
 def test_rerun_has_nothing_to_do(run):

@@ -31,12 +31,15 @@ class SplitError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class TestArea:
+    """A test polygon; points on its boundary count as inside (conservative)."""
+
+    __test__ = False  # not a pytest test class
     name: str
     city: str
     polygon: np.ndarray  # [P,2] world x, y (m)
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
-        return Polygon(self.polygon).contains_points(xy)
+        return self.distance(xy) == 0.0
 
     def distance(self, xy: np.ndarray) -> np.ndarray:
         """Distance (m) of points [N,2] to the polygon: 0 inside, else to the nearest edge."""
@@ -45,7 +48,7 @@ class TestArea:
         w = np.clip(np.einsum("npk,pk->np", xy[:, None, :] - a[None], ab) / np.einsum("pk,pk->p", ab, ab), 0.0, 1.0)
         nearest = a[None] + w[..., None] * ab[None]
         d = np.linalg.norm(xy[:, None, :] - nearest, axis=2).min(axis=1)
-        return np.where(self.contains(xy), 0.0, d)
+        return np.where(Polygon(self.polygon).contains_points(xy), 0.0, d)
 
 
 def areas_from_config(split_cfg: dict) -> list[TestArea]:

@@ -24,3 +24,17 @@ def drives_in_city(wildcards):
         for s, spec in config["sequences"].items()
         if spec["city"] == wildcards.city
     ]
+
+
+# Rules get only the config sections they read, so that a change elsewhere (a detector
+# threshold, say) does not rerun the simulation through Snakemake's params trigger.
+def city_spec(wildcards):
+    return config["cities"][wildcards.city]
+
+
+def sequence_spec(wildcards):
+    return config["sequences"][wildcards.seq]
+
+
+def city_spec_of_sequence(wildcards):
+    return config["cities"][config["sequences"][wildcards.seq]["city"]]

@@ -34,7 +34,8 @@ rule build_city:
         mem_mb=2000,
         runtime=30,
     params:
-        config=config,
+        city=city_spec,
+        seed=config["seed"],
     script:
         "../scripts/build_city.py"
 
@@ -55,7 +56,10 @@ rule simulate_drive:
         mem_mb=4000,
         runtime=240,
     params:
-        config=config,
+        sequence=sequence_spec,
+        city=city_spec_of_sequence,
+        sensors=config["sensors"],
+        seed=config["seed"],
     script:
         "../scripts/simulate_drive.py"
 
@@ -100,6 +104,7 @@ rule plot_city:
         mem_mb=2000,
         runtime=10,
     params:
-        config=config,
+        city=city_spec,
+        test_areas=config["split"]["test_areas"],
     script:
         "../scripts/plot_city.py"

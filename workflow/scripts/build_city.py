@@ -2,7 +2,8 @@
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
 from xdmap import logs
-from xdmap.sim.drive import city_from_config
+from xdmap.sim.drive import city_from_spec
 
 logs.to_file(snakemake.log[0])
-city_from_config(snakemake.wildcards.city, snakemake.params.config).save(snakemake.output[0])
+city = city_from_spec(snakemake.wildcards.city, snakemake.params.city, snakemake.params.seed)
+city.save(snakemake.output[0])

@@ -6,16 +6,15 @@ from xdmap.sim.city import City, CityParams
 from xdmap.sim.drive import Rig, simulate_sequence
 
 logs.to_file(snakemake.log[0])
-config = snakemake.params.config
-seq = config["sequences"][snakemake.wildcards.seq]
-city = City.load(snakemake.input.city, seq["city"], CityParams.from_config(config["cities"][seq["city"]]))
+seq = snakemake.params.sequence
+city = City.load(snakemake.input.city, seq["city"], CityParams.from_config(snakemake.params.city))
 simulate_sequence(
     sequence=snakemake.wildcards.seq,
     city=city,
     route=[tuple(junction) for junction in seq["route"]],
     speed_mps=seq["speed_mps"],
-    rig=Rig.from_config(config["sensors"]),
-    seed=config["seed"],
+    rig=Rig.from_config(snakemake.params.sensors),
+    seed=snakemake.params.seed,
     out_dir=snakemake.output[0],
     nthreads=snakemake.threads,
 )

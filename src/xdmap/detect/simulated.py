@@ -17,10 +17,12 @@ only through drive.camera_ids, as a stand-in for a trained network's output.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import pandas as pd
 
 from xdmap import labels, seeding
 from xdmap.detect.base import Detection, register
@@ -47,12 +49,10 @@ class ErrorModel:
 class SimulatedDetector:
     name = "simulated"
 
-    def __init__(self, drive: RawDrive, errors: ErrorModel, seed: int):
-        if not drive.has_truth:
-            raise ValueError(f"{drive.path}: the simulated detector needs a synthetic drive with truth/ "
-                             "(use detector.kind mask2former or imported for real drives)")
-        objects = drive.truth_objects()
-        self.drive, self.errors, self.seed = drive, errors, seed
+    def __init__(self, objects: pd.DataFrame, camera_ids: Callable[[int], np.ndarray], sequence: str,
+                 errors: ErrorModel, seed: int):
+        """objects: the truth object table (id, kind, label, instance); camera_ids(frame): [H,W] object ids."""
+        self.camera_ids, self.sequence, self.errors, self.seed = camera_ids, sequence, errors, seed
         n = int(objects["id"].max()) + 1
         self.cls = np.zeros(n, np.uint8)
         self.cls[objects["id"].to_numpy()] = objects["label"].to_numpy()
@@ -69,8 +69,8 @@ class SimulatedDetector:
 
     def detect(self, frame: int, image: np.ndarray) -> list[Detection]:
         e = self.errors
-        rng = seeding.rng(self.seed, "detector", self.drive.meta.sequence, frame)
-        ids = self.drive.camera_ids(frame).astype(np.int64)
+        rng = seeding.rng(self.seed, "detector", self.sequence, frame)
+        ids = self.camera_ids(frame).astype(np.int64)
         H, W = ids.shape
         out = []
         inst = self.instance[ids]
@@ -86,12 +86,13 @@ class SimulatedDetector:
             if not false_positive and rng.random() >= (1 - e.miss_rate) * area**2 / (area**2 + e.half_area_px**2):
                 self.stats["missed_small"] += 1
                 continue
-            if _touches_border(mask):
-                if rng.random() < e.border_miss_rate:
-                    self.stats["missed_border"] += 1
-                    continue
-                mask = _truncate(mask, e.border_px)
+            at_border = _touches_border(mask)
+            if at_border and rng.random() < e.border_miss_rate:
+                self.stats["missed_border"] += 1
+                continue
             mask = _wobble(mask, e.boundary_px, rng)
+            if at_border:
+                mask = _truncate(mask, e.border_px)
             if mask.sum() < e.min_area_px:
                 self.stats["too_small_after_noise"] += 1
                 continue
@@ -109,6 +110,8 @@ def _touches_border(mask: np.ndarray) -> bool:
 
 
 def _truncate(mask: np.ndarray, px: int) -> np.ndarray:
+    if px <= 0:
+        return mask
     out = mask.copy()
     out[:px], out[-px:], out[:, :px], out[:, -px:] = False, False, False, False
     return out
@@ -135,4 +138,8 @@ def _wobble(mask: np.ndarray, sigma_px: float, rng: np.random.Generator) -> np.n
 
 @register("simulated")
 def _factory(section: dict, drive: RawDrive, seed: int) -> SimulatedDetector:
-    return SimulatedDetector(drive, ErrorModel(**section["simulated"]), seed)
+    if not drive.has_truth:
+        raise ValueError(f"{drive.path}: the simulated detector needs a synthetic drive with truth/ "
+                         "(use detector.kind mask2former or imported for real drives)")
+    return SimulatedDetector(drive.truth_objects(), drive.camera_ids, drive.meta.sequence,
+                             ErrorModel(**section["simulated"]), seed)

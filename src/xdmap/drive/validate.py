@@ -13,6 +13,7 @@ same checks lazily, one file at a time.
 from __future__ import annotations
 
 import difflib
+import logging
 import math
 import zipfile
 import zlib
@@ -30,6 +31,8 @@ from xdmap.drive.format import DriveError, DriveMeta, Scan, truth_camera_ids_fil
 from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
 from xdmap.geometry.spherical import SphericalLidar
+
+log = logging.getLogger(__name__)
 
 WHOLE_FILE = "<file>"  # the field of errors about a file as a whole (missing, unreadable)
 RIGID_EXPECTED = "a rigid 4x4 transform (R^T R = I, det R = +1, last row 0 0 0 1)"
@@ -55,6 +58,7 @@ class DriveSummary:
     n_frames: int
     duration_s: float  # last minus first trigger time
     n_points: int  # sum of the scans' point counts; -1 when validation was not deep
+    n_empty_scans: int  # scans with no points (valid, bridged by the pipeline); -1 when not deep
     length_m: float  # path length of the GNSS fixes, sum of xy distances
     synthetic: bool
 
@@ -89,7 +93,9 @@ def inspect_drive(path: str | Path, deep: bool = True) -> DriveContents:
     gnss = _check_gnss(read_parquet(root, "gnss.parquet", fmt.GNSS_COLUMNS))
     odometry = _check_odometry(read_parquet(root, "odometry.parquet", fmt.ODOMETRY_COLUMNS))
     truth = _check_truth_tables(root, meta, frames)
-    n_points = _check_frame_files(root, meta, frames, truth is not None) if deep else -1
+    n_points, n_empty = _check_frame_files(root, meta, frames, truth is not None) if deep else (-1, -1)
+    if n_empty > 0:
+        log.warning("%s: %d of %d scans have no points", root, n_empty, len(frames))
     t = frames["t"].to_numpy(np.float64)
     xy = gnss[["x", "y"]].to_numpy(np.float64)
     summary = DriveSummary(
@@ -97,6 +103,7 @@ def inspect_drive(path: str | Path, deep: bool = True) -> DriveContents:
         n_frames=len(frames),
         duration_s=float(t[-1] - t[0]),
         n_points=n_points,
+        n_empty_scans=n_empty,
         length_m=float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()),
         synthetic=meta.synthetic,
     )
@@ -454,8 +461,8 @@ def check_arrays(arrays: dict[str, np.ndarray], spec: dict[str, tuple[str, tuple
 
 def check_scan(arrays: dict[str, np.ndarray], meta: DriveMeta, frame_t: float, file: str) -> Scan:
     """Check one scan's arrays against the contract and drive.yaml; return them as a Scan."""
-    n = check_arrays(arrays, fmt.SCAN_ARRAYS, file)
-    _require(n > 0, file, "xyz", "at least one point", "an empty scan (N = 0)")
+    # an empty scan (N = 0) is valid: a real sensor drops sweeps; the pipeline bridges it (logged)
+    check_arrays(arrays, fmt.SCAN_ARRAYS, file)
     for name in ("xyz", "intensity", "t"):
         _require_finite(arrays[name], file, name)
     _require_range(arrays["intensity"], 0.0, 1.0, file, "intensity", "reflectance in [0, 1]")
@@ -476,10 +483,11 @@ def check_image(image: np.ndarray, shape: tuple[int, ...], dtype: str, file: str
     return image
 
 
-def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_truth: bool) -> int:
-    """Deep checks of every scan, image and per-frame truth file; returns the total point count."""
+def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_truth: bool) -> tuple[int, int]:
+    """Deep checks of every scan, image and per-frame truth file; returns the total point count
+    and the number of empty scans."""
     size = (meta.camera.height, meta.camera.width)
-    total = 0
+    total = empty = 0
     for frame, t, lidar, camera in frames[["frame", "t", "lidar", "camera"]].itertuples(index=False):
         n = len(check_scan(load_npz(root, lidar), meta, float(t), lidar))
         check_image(load_image(root, camera), size + (3,), "uint8", camera, "an RGB image")
@@ -491,7 +499,8 @@ def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_tr
             _require(label_bytes == 4 * n, truth_label_file(frame), WHOLE_FILE,
                      f"{n} uint32 labels ({4 * n} bytes), one per point of the scan", f"{label_bytes} bytes")
         total += n
-    return total
+        empty += n == 0
+    return total, empty
 
 
 def main(argv: list[str] | None = None) -> int:

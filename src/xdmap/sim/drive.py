@@ -69,7 +69,12 @@ def camera_rotation(pitch_down_deg: float) -> np.ndarray:
 
 
 def city_from_config(name: str, config: dict) -> City:
-    return build_city(name, CityParams.from_config(config["cities"][name]), seeding.rng(config["seed"], "city", name))
+    return city_from_spec(name, config["cities"][name], config["seed"])
+
+
+def city_from_spec(name: str, spec: dict, seed: int) -> City:
+    """The city ``name`` from its validated config section and the master seed."""
+    return build_city(name, CityParams.from_config(spec), seeding.rng(seed, "city", name))
 
 
 def trigger_times(trajectory: Trajectory, rig: Rig) -> np.ndarray:

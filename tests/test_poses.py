@@ -1,0 +1,189 @@
+"""Pose estimation: wheel chaining, LiDAR odometry on a simulated drive, GTSAM fusion, quality."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from xdmap.drive import RawDrive
+from xdmap.geometry import se3
+from xdmap.poses import graph
+from xdmap.poses.estimate import POSES_COLUMNS, PoseParams, estimate_poses, load_poses
+from xdmap.poses.lidar_odometry import LIDAR, WHEEL, IcpParams, LidarOdometry
+from xdmap.poses.quality import align_rigid, pose_quality, quality_table
+from xdmap.poses.wheel import WheelOdometry
+
+
+def _curve(n=200, dt=0.1, speed=10.0, yaw_rate=0.15):
+    t = 0.05 + dt * np.arange(n)
+    yaw = yaw_rate * t
+    xy = np.stack([np.sin(yaw), 1 - np.cos(yaw)], axis=1) * speed / yaw_rate + [100.0, 50.0]
+    return t, se3.from_xyz_yaw(np.c_[xy, np.zeros(n)], yaw)
+
+
+def _increments(t, T):
+    rel = se3.compose(se3.inverse(T[:-1]), T[1:])
+    xyz, q = se3.to_xyz_quat(rel)
+    return pd.DataFrame({"t0": t[:-1], "t1": t[1:], "dx": xyz[:, 0], "dy": xyz[:, 1], "dz": xyz[:, 2],
+                         "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3],
+                         "sigma_trans": 0.002, "sigma_rot": 0.0002})
+
+
+def test_wheel_odometry_chains_increments_and_refuses_gaps():
+    t, T = _curve(50)
+    table = _increments(t, T)
+    wheel = WheelOdometry(table)
+    rel = wheel.relative(t[3], t[10])
+    assert np.allclose(rel.T, se3.compose(se3.inverse(T[3]), T[10]), atol=1e-9)
+    assert rel.sigma_trans == pytest.approx(0.002 * np.sqrt(7))
+    gapped = WheelOdometry(table.drop(index=[20, 21]).reset_index(drop=True))
+    assert gapped.relative(t[15], t[25]) is None  # across the gap the wheels know nothing
+    assert gapped.relative(t[23], t[30]) is not None
+    bad = table.copy()
+    bad.loc[7, "dx"] = np.nan
+    with pytest.raises(ValueError, match="odometry.parquet: 1 increment.*row 7"):
+        WheelOdometry(bad)
+
+
+def _gnss(t_fix, T_track_t, T_track, rng, sigma=0.3, bias=0.0):
+    xyz = np.stack([np.interp(t_fix, T_track_t, T_track[:, i, 3]) for i in range(3)], axis=1)
+    noise = rng.normal(0, sigma, xyz.shape) + bias
+    return pd.DataFrame({"t": t_fix, "x": xyz[:, 0] + noise[:, 0], "y": xyz[:, 1] + noise[:, 1],
+                         "z": xyz[:, 2] + noise[:, 2], "sigma_xy": sigma, "sigma_z": sigma})
+
+
+def _motions(T, rng, sigma_t=0.002, sigma_r=1e-4):
+    rel = se3.compose(se3.inverse(T[:-1]), T[1:])
+    noisy = [r @ se3.from_xyz_yaw(rng.normal(0, sigma_t, 3), rng.normal(0, sigma_r)) for r in rel]
+    return [graph.Motion(m, sigma_t, sigma_r) for m in noisy]
+
+
+def test_fusion_recovers_a_curve_from_noisy_gnss_and_odometry():
+    rng = np.random.default_rng(1)
+    t, T = _curve()
+    fine_t, fine_T = _curve(2000, dt=0.01)
+    gnss = _gnss(np.arange(0.0, t[-1], 0.1), fine_t, fine_T, rng)
+    params = graph.FusionParams(gnss_bias_sigma_m=0.0, level_sigma_deg=0.2)
+    fused = graph.fuse(t, _motions(T, rng), gnss, params)
+    q = pose_quality(fused.T, T)
+    # fixes are off by 0.3 m * sqrt(3) ~ 0.5 m each; together with the odometry's shape far less
+    assert q["ate_trans_rmse_m"] < 0.1
+    assert q["rpe_trans_rmse_m"] < 0.02 and q["rpe_rot_rmse_deg"] < 0.05  # 2 mm random error per step
+    assert fused.frames_without_gnss == 0 and fused.n_gnss_factors == len(gnss)
+    sig_t, _ = graph.world_sigmas(fused.T, fused.covariance)
+    assert 0.005 < np.median(sig_t[:, 0]) < 0.1
+
+
+def test_a_gnss_outage_is_bridged_by_odometry_and_shows_in_the_sigmas():
+    rng = np.random.default_rng(2)
+    t, T = _curve()
+    fine_t, fine_T = _curve(2000, dt=0.01)
+    fix_t = np.arange(0.0, t[-1], 0.1)
+    fix_t = fix_t[(fix_t < 8.0) | (fix_t > 12.0)]  # 4 s without GNSS
+    motions = _motions(T, rng, sigma_t=0.02, sigma_r=2e-3)  # poor odometry, so that the gap shows
+    fused = graph.fuse(t, motions, _gnss(fix_t, fine_t, fine_T, rng), graph.FusionParams(gnss_bias_sigma_m=0))
+    # the last fix before the outage is at 7.9 s, the first after it at 12.1 s
+    assert fused.frames_without_gnss == int(((t > 7.9 + 0.5) & (t < 12.1 - 0.5)).sum())
+    sig_t, _ = graph.world_sigmas(fused.T, fused.covariance)
+    gap = (t > 9.5) & (t < 10.5)
+    assert sig_t[gap, :2].mean() > 1.5 * sig_t[(t > 14) & (t < 16), :2].mean()
+    assert pose_quality(fused.T, T)["ate_trans_rmse_m"] < 0.3
+
+
+def test_fusion_with_a_bias_state_follows_the_odometry_not_the_bias():
+    """A bias that drifts by 1 m over the drive: treated as white noise it bends the trajectory; the
+    Gauss-Markov bias state absorbs it and the shape stays the odometry's."""
+    rng = np.random.default_rng(3)
+    t, T = _curve()
+    fine_t, fine_T = _curve(2000, dt=0.01)
+    fix_t = np.arange(0.0, t[-1], 0.1)
+    gnss = _gnss(fix_t, fine_t, fine_T, rng, sigma=0.1)
+    gnss["x"] += np.linspace(0.0, 1.0, len(fix_t))  # a slow wander
+    motions = _motions(T, rng)
+    white = pose_quality(graph.fuse(t, motions, gnss, graph.FusionParams(gnss_bias_sigma_m=0)).T, T)
+    biased = pose_quality(graph.fuse(t, motions, gnss, graph.FusionParams(gnss_bias_sigma_m=0.5, gnss_bias_tau_s=60)).T, T)
+    assert biased["ate_aligned_trans_rmse_m"] < 0.5 * white["ate_aligned_trans_rmse_m"]
+    assert biased["rpe_trans_rmse_m"] < white["rpe_trans_rmse_m"]
+
+
+def test_fusion_without_gnss_during_the_drive_is_an_error():
+    t, T = _curve(30)
+    gnss = pd.DataFrame({"t": [100.0], "x": [0.0], "y": [0.0], "z": [0.0], "sigma_xy": [0.3], "sigma_z": [0.3]})
+    with pytest.raises(ValueError, match="gnss.parquet: fewer than 2 frames have a GNSS fix"):
+        graph.fuse(t, _motions(T, np.random.default_rng(0)), gnss, graph.FusionParams())
+
+
+def test_quality_known_answers():
+    t, T = _curve(100)
+    q = pose_quality(T, T)
+    assert q["ate_trans_rmse_m"] == 0 and q["rpe_trans_rmse_m"] < 1e-9 and q["rpe_rot_rmse_deg"] < 1e-6
+    shifted = se3.make(np.eye(3), [0.3, -0.4, 0.0]) @ T  # a constant offset of 0.5 m
+    q = pose_quality(shifted, T)
+    assert q["ate_trans_rmse_m"] == pytest.approx(0.5)
+    assert q["ate_aligned_trans_rmse_m"] < 1e-9 and q["rpe_trans_rmse_m"] < 1e-9
+    path = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1))]
+    assert q["rpe_pairs"] == int((path + 10.0 <= path[-1]).sum())
+    R = se3.from_xyz_yaw(np.zeros(3), 0.3)
+    assert np.allclose(align_rigid(T[:, :3, 3], se3.apply(R, T[:, :3, 3])), R)
+    table = quality_table([{"sequence": "a", **pose_quality(shifted, T), "median_sigma_xy_m": 0.1},
+                           {"sequence": "b", **pose_quality(T, T), "median_sigma_xy_m": 0.2}])
+    assert table.iloc[-1]["sequence"] == "all"
+    assert table.iloc[-1]["ate_trans_rmse_m"] == pytest.approx(np.sqrt(0.25 / 2))
+    assert list(table["ate_trans_rmse_m_meets_goal"]) == [False, True, False]
+
+
+@pytest.fixture(scope="module")
+def odometry_run(ci_drive):
+    drive = RawDrive.open(ci_drive)
+    wheel = WheelOdometry(drive.odometry)
+    odometry = LidarOdometry(drive.meta.T_vehicle_lidar, drive.meta.lidar.sweep_period_s, wheel, IcpParams())
+    steps = []
+    for frame, t in zip(drive.frames["frame"][:20], drive.frames["t"][:20]):
+        scan = drive.scan(int(frame))
+        steps.append(odometry.step(scan.xyz, scan.t, float(t)))
+    return drive, wheel, steps
+
+
+def test_lidar_odometry_beats_the_wheels_on_a_simulated_drive(odometry_run):
+    drive, wheel, steps = odometry_run
+    assert steps[0] is None and all(s.source == LIDAR for s in steps[1:])
+    t = drive.frames["t"].to_numpy()[:20]
+    _, T_true = RawDrive.poses_matrix(drive.truth_poses().iloc[:20])
+    true_rel = se3.compose(se3.inverse(T_true[:-1]), T_true[1:])
+    lidar_t, lidar_r = se3.relative_error(np.stack([s.T for s in steps[1:]]), true_rel)
+    wheel_t, _ = se3.relative_error(np.stack([wheel.relative(a, b).T for a, b in zip(t[:-1], t[1:])]), true_rel)
+    assert np.median(lidar_t) < 0.01 and np.degrees(np.median(lidar_r)) < 0.05
+    assert np.median(lidar_t) < np.median(wheel_t)  # the wheels have a 1 % scale error
+
+
+def test_an_empty_scan_falls_back_to_the_wheels(ci_drive):
+    drive = RawDrive.open(ci_drive)
+    wheel = WheelOdometry(drive.odometry)
+    odometry = LidarOdometry(drive.meta.T_vehicle_lidar, drive.meta.lidar.sweep_period_s, wheel, IcpParams())
+    t = drive.frames["t"].to_numpy()
+    first = drive.scan(0)
+    odometry.step(first.xyz, first.t, float(t[0]))
+    step = odometry.step(np.zeros((0, 3), np.float32), np.zeros(0), float(t[1]))
+    assert step.source == WHEEL and np.isnan(step.fitness)
+    assert np.allclose(step.T, wheel.relative(t[0], t[1]).T)
+    assert odometry.counts[WHEEL] == 1
+
+
+def test_estimate_poses_writes_the_documented_table(ci_drive, tmp_path):
+    drive = RawDrive.open(ci_drive)
+    table = estimate_poses(drive, PoseParams())
+    assert list(table.columns) == list(POSES_COLUMNS) and len(table) == len(drive.frames)
+    assert (table["motion"].iloc[1:] == LIDAR).all() and table["motion"].iloc[0] == "start"
+    _, T_est = RawDrive.poses_matrix(table)
+    _, T_true = RawDrive.poses_matrix(drive.truth_poses())
+    q = pose_quality(T_est, T_true)
+    assert q["ate_aligned_trans_rmse_m"] < 0.05 and q["rpe_trans_rmse_m"] < 0.03
+    assert q["ate_trans_rmse_m"] < 2.0  # the GNSS bias (0.5 m sigma) is in the absolute error
+    path = tmp_path / "poses.parquet"
+    table.to_parquet(path)
+    loaded, track = load_poses(path)
+    assert np.allclose(track.at(table["t"].to_numpy()), T_est)
+    table.drop(columns=["sigma_x"]).to_parquet(path)
+    with pytest.raises(ValueError, match="missing column.*sigma_x"):
+        load_poses(path)

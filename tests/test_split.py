@@ -1,0 +1,65 @@
+"""The geographic split: known assignments, the leakage check, empty splits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from xdmap.split import BUFFER, SPLIT_COLUMNS, TEST, TRAIN, SplitError, TestArea, assign, check_split, split_frames
+
+SQUARE = TestArea("sq", "town", np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]]))
+
+
+def test_assign_known_positions():
+    xy = np.array([[50.0, 50.0], [150.0, 50.0], [250.0, 50.0], [-30.0, -40.0], [-60.0, -80.0]])
+    split, area = assign(xy, "town", [SQUARE], buffer_m=100.0)
+    # inside; 50 m east; 150 m east; 50 m from the corner; 100 m from the corner (on the buffer edge)
+    assert list(split) == [TEST, BUFFER, TRAIN, BUFFER, BUFFER]
+    assert list(area) == ["sq", "sq", "", "sq", "sq"]
+    assert np.allclose(SQUARE.distance(xy), [0, 50, 150, 50, 100])
+    # a test area of another city does not touch this one
+    assert list(assign(xy, "elsewhere", [SQUARE], 100.0)[0]) == [TRAIN] * 5
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-300, 400), st.floats(-300, 400), st.floats(0, 150))
+def test_distance_is_zero_inside_and_positive_outside(x, y, buffer_m):
+    d = SQUARE.distance(np.array([[x, y]]))[0]
+    inside = 0 < x < 100 and 0 < y < 100
+    if inside:
+        assert d == 0
+    elif not (0 <= x <= 100 and 0 <= y <= 100):
+        assert d == pytest.approx(np.hypot(max(-x, 0, x - 100), max(-y, 0, y - 100)))
+    split = assign(np.array([[x, y]]), "town", [SQUARE], buffer_m)[0][0]
+    assert split == (TEST if d == 0 else BUFFER if d <= buffer_m else TRAIN)
+
+
+def _poses(xs):
+    return pd.DataFrame({"frame": np.arange(len(xs)), "t": 0.1 * np.arange(len(xs)), "x": xs, "y": np.full(len(xs), 50.0)})
+
+
+def test_split_frames_and_evaluation_every_nth():
+    table = split_frames({"a": ("town", _poses(np.arange(-300.0, 400.0, 2.0)))}, [SQUARE], 100.0, eval_every=5)
+    assert list(table.columns) == list(SPLIT_COLUMNS)
+    test = table[table["split"] == TEST]
+    assert len(test) == 51 and test["x"].between(0, 100).all()  # the boundary counts as test
+    assert table.loc[table["evaluate"], "frame"].tolist() == test["frame"].iloc[::5].tolist()
+    counts = check_split(table, 100.0)
+    assert counts == {TRAIN: len(table) - 51 - 100, TEST: 51, BUFFER: 100}
+
+
+def test_a_train_frame_near_a_test_frame_fails_the_split():
+    table = split_frames({"a": ("town", _poses(np.arange(-300.0, 400.0, 2.0)))}, [SQUARE], 100.0, eval_every=5)
+    table.loc[table["x"] == 150.0, "split"] = TRAIN  # a mislabelled buffer frame, 50 m from test frame x = 100
+    with pytest.raises(SplitError, match="1 train frame.*within 100.0 m of a test frame in city town.*a frame 225"):
+        check_split(table, 100.0)
+
+
+@pytest.mark.parametrize("xs, missing", [(np.arange(300.0, 400.0, 2.0), "test"), (np.arange(0.0, 100.0, 2.0), "train")])
+def test_an_empty_split_fails(xs, missing):
+    table = split_frames({"a": ("town", _poses(xs))}, [SQUARE], 100.0, eval_every=5)
+    with pytest.raises(SplitError, match=f"no {missing} frames"):
+        check_split(table, 100.0)
