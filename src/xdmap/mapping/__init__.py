@@ -1,0 +1,1 @@
+"""The semantic parametric map: element point clouds, association, primitive fitting, quality."""

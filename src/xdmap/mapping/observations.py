@@ -1,0 +1,120 @@
+"""Per detection: its LiDAR points (motion compensated, parallax-gated) and its outline rays.
+
+For the frame of a detection, the scan is deskewed to the trigger time (the camera's
+global-shutter instant), moved into the camera frame and projected; the points whose pixel
+lies in the mask are the detection's candidates. LiDAR and camera centres differ, so points
+of the background behind a thin pole fall into its mask (parallax, and the mask's own
+boundary noise). They are rejected by depth clustering: the candidates are split where their
+depth jumps by more than gap_m + gap_rel * depth, and the nearest cluster holding at least
+min_cluster_fraction of the largest one is kept.
+
+The outline rays are the viewing rays through the mask's edge points (half a pixel outside
+each boundary pixel, edges on the image border left out), in the world frame.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from xdmap.detect import masks
+from xdmap.detect.base import mask_of
+from xdmap.drive import RawDrive
+from xdmap.geometry import se3
+from xdmap.motion import PoseTrack, compensate
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class GateParams:
+    gap_m: float = 0.5
+    gap_rel: float = 0.03
+    min_cluster_fraction: float = 0.2
+    max_edge_points: int = 150
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """One detection, ready for association and fitting (world frame, m)."""
+
+    detection: int
+    frame: int
+    label: int
+    points: np.ndarray  # [N,3] gated LiDAR points
+    origin: np.ndarray  # [3] camera centre
+    edge_rays: np.ndarray  # [M,3] unit rays through the outline
+    centre_ray: np.ndarray  # [3] unit ray through the mask's centroid
+    pixel_rad: float  # angle of one pixel (rad), 1 / focal length
+    n_candidates: int  # points in the mask before gating
+
+
+def depth_gate(depth: np.ndarray, params: GateParams) -> np.ndarray:
+    """[N] bool: the points of the nearest substantial depth cluster (see the module docstring)."""
+    if len(depth) == 0:
+        return np.zeros(0, bool)
+    order = np.argsort(depth, kind="stable")
+    d = depth[order]
+    breaks = np.flatnonzero(np.diff(d) > params.gap_m + params.gap_rel * d[:-1]) + 1
+    bounds = np.r_[0, breaks, len(d)]
+    sizes = np.diff(bounds)
+    chosen = int(np.flatnonzero(sizes >= params.min_cluster_fraction * sizes.max())[0])
+    keep = np.zeros(len(d), bool)
+    keep[order[bounds[chosen]:bounds[chosen + 1]]] = True
+    return keep
+
+
+def _subsample(points: np.ndarray, limit: int) -> np.ndarray:
+    if len(points) <= limit:
+        return points
+    return points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
+
+
+def frame_observations(drive: RawDrive, frame: int, t: float, rows: pd.DataFrame, track: PoseTrack,
+                       params: GateParams) -> list[Observation]:
+    """Observations of the detections ``rows`` of one frame."""
+    meta = drive.meta
+    cam = meta.camera
+    scan = drive.scan(frame)
+    T_world_vehicle = track.at(np.array([t]))[0]
+    T_world_camera = T_world_vehicle @ meta.T_vehicle_camera
+    T_camera_lidar = se3.compose(se3.inverse(meta.T_vehicle_camera), meta.T_vehicle_lidar)
+    lidar_ref = compensate(scan.xyz, scan.t, t, track, meta.T_vehicle_lidar)
+    p_cam = se3.apply(T_camera_lidar, lidar_ref)
+    uv, in_front = cam.project(p_cam)
+    visible = in_front & cam.in_image(uv)
+    col = np.where(visible, np.rint(np.nan_to_num(uv[:, 0])), 0).astype(np.int64)
+    row = np.where(visible, np.rint(np.nan_to_num(uv[:, 1])), 0).astype(np.int64)
+    world = se3.apply(T_world_camera, p_cam)
+    R = T_world_camera[:3, :3]
+    out = []
+    for _, det in rows.iterrows():
+        mask = mask_of(det)
+        inside = visible & mask[row, col]
+        idx = np.flatnonzero(inside)
+        keep = depth_gate(p_cam[idx, 2], params)
+        edges = _subsample(masks.edge_points(mask), params.max_edge_points)
+        mr, mc = np.nonzero(mask)
+        centre = cam.rays(np.array([[mc.mean(), mr.mean()]]))[0]
+        out.append(Observation(
+            detection=int(det["detection"]), frame=frame, label=int(det["class"]),
+            points=world[idx[keep]], origin=T_world_camera[:3, 3].copy(),
+            edge_rays=cam.rays(edges) @ R.T if len(edges) else np.zeros((0, 3)),
+            centre_ray=R @ centre, pixel_rad=1.0 / float(cam.K[0, 0]), n_candidates=len(idx)))
+    return out
+
+
+def observations(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack, params: GateParams) -> list[Observation]:
+    """Observations of every detection of a drive, in frame order."""
+    t_of = dict(zip(drive.frames["frame"].astype(int), drive.frames["t"].astype(float)))
+    out = []
+    for frame, rows in detections.groupby("frame", sort=True):
+        out += frame_observations(drive, int(frame), t_of[int(frame)], rows, track, params)
+    n_points = sum(len(o.points) for o in out)
+    n_candidates = sum(o.n_candidates for o in out)
+    log.info("%s: %d detections with %d of %d candidate points kept by the parallax gate; %d without points",
+             drive.meta.sequence, len(out), n_points, n_candidates, sum(len(o.points) == 0 for o in out))
+    return out

@@ -1,0 +1,174 @@
+"""Map quality against the synthetic truth (an evaluation step: it reads truth/).
+
+The map lives in the estimated world frame, which carries the GNSS bias of its sequence
+(see the pose quality): nothing in a drive observes it, and labels do not suffer from it,
+because they are rendered with the same poses. Map errors are therefore measured after
+moving each element into the true world frame through the frame that saw it best:
+T_true(f) T_est(f)^-1 for its detection frame with the most points ("local" errors, what
+mapping itself got wrong). The same errors without that correction ("global") are reported
+beside them.
+
+Truth instances considered: objects of our classes within max_route_m of the route, seen by
+at least min_detections detections (a detection sees the instance that covers most of its
+mask in the true camera ids). An element matches the nearest unmatched instance of its class
+within match_m (cylinders by axis x, y; plates by centre x, y, z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+from xdmap import labels
+from xdmap.detect.base import mask_of
+from xdmap.drive import RawDrive
+from xdmap.geometry import se3
+from xdmap.mapping.associate import CYLINDER_CLASSES
+
+ELEMENT_KINDS = {"pole": "cylinder", "traffic_light": "cylinder", "sign": "plate"}
+
+
+@dataclass(frozen=True)
+class QualityParams:
+    match_m: float = 0.5
+    max_route_m: float = 50.0
+    min_detections: int = 3
+
+
+def truth_elements(objects: pd.DataFrame) -> pd.DataFrame:
+    """One row per true element: the main part of each object of our classes (not mast arms)."""
+    rows = objects[objects["kind"].isin(list(ELEMENT_KINDS))]
+    return rows.rename(columns={"instance": "truth_instance"}).reset_index(drop=True)
+
+
+def detection_instances(drive: RawDrive, detections: pd.DataFrame) -> np.ndarray:
+    """[D] the true instance each detection sees (0: none, e.g. a false positive on a tree)."""
+    objects = drive.truth_objects()
+    n = int(objects["id"].max()) + 1
+    instance = np.zeros(n, np.int64)
+    is_class = objects["label"].to_numpy() != labels.BACKGROUND
+    instance[objects["id"].to_numpy()[is_class]] = objects["instance"].to_numpy()[is_class]
+    out = np.zeros(len(detections), np.int64)
+    cache: dict[int, np.ndarray] = {}
+    for k, (_, det) in enumerate(detections.iterrows()):
+        frame = int(det["frame"])
+        if frame not in cache:
+            cache = {frame: instance[drive.camera_ids(frame).astype(np.int64)]}
+        seen = cache[frame][mask_of(det)]
+        seen = seen[seen > 0]
+        if len(seen):
+            values, counts = np.unique(seen, return_counts=True)
+            out[k] = values[np.argmax(counts)]
+    return out
+
+
+def _distance_to_route(xy: np.ndarray, route: np.ndarray) -> np.ndarray:
+    return cKDTree(route).query(xy)[0] if len(xy) else np.zeros(0)
+
+
+def correct_to_truth(table: pd.DataFrame, detections: pd.DataFrame, est: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFrame:
+    """Each element moved into the true world frame through its best-observed frame (see module doc)."""
+    out = table.copy()
+    if len(table) == 0:
+        return out
+    _, T_est = RawDrive.poses_matrix(est)
+    _, T_true = RawDrive.poses_matrix(truth)
+    row_of = {int(f): i for i, f in enumerate(est["frame"])}
+    area = detections.set_index("detection")["area"]
+    frame_of = detections.set_index("detection")["frame"]
+    for i, (_, el) in enumerate(table.iterrows()):
+        best = max(el["detections"], key=lambda d: area[d])
+        k = row_of[int(frame_of[best])]
+        corr = T_true[k] @ se3.inverse(T_est[k])
+        p = se3.apply(corr, np.array([el["x"], el["y"], el["z"]]))
+        out.iat[i, out.columns.get_loc("x")], out.iat[i, out.columns.get_loc("y")] = p[0], p[1]
+        out.iat[i, out.columns.get_loc("z")] = p[2]
+        if not np.isnan(el["yaw"]):
+            out.iat[i, out.columns.get_loc("yaw")] = el["yaw"] + se3.yaw_of(corr)
+    return out
+
+
+def _wrap_deg(a: np.ndarray) -> np.ndarray:
+    return np.degrees((np.asarray(a) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def match(elements: pd.DataFrame, truth: pd.DataFrame, match_m: float) -> list[tuple[int, int, float]]:
+    """(element row, truth row, distance) pairs: greedy nearest first, same class, within match_m."""
+    pairs = []
+    for label in labels.OBJECT_CLASSES:
+        e = np.flatnonzero(elements["class"].to_numpy() == label)
+        t = np.flatnonzero(truth["label"].to_numpy() == label)
+        if len(e) == 0 or len(t) == 0:
+            continue
+        cols = ["x", "y"] if label in CYLINDER_CLASSES else ["x", "y", "z"]
+        d = np.linalg.norm(elements.iloc[e][cols].to_numpy()[:, None] - truth.iloc[t][cols].to_numpy()[None], axis=2)
+        used_e, used_t = set(), set()
+        for flat in np.argsort(d, axis=None):
+            i, j = np.unravel_index(flat, d.shape)
+            if d[i, j] >= match_m:
+                break
+            if i in used_e or j in used_t:
+                continue
+            used_e.add(i)
+            used_t.add(j)
+            pairs.append((int(e[i]), int(t[j]), float(d[i, j])))
+    return pairs
+
+
+def element_errors(elements: pd.DataFrame, truth: pd.DataFrame, pairs) -> pd.DataFrame:
+    rows = []
+    for i, j, dist in pairs:
+        el, tr = elements.iloc[i], truth.iloc[j]
+        row = {"element": int(el["element"]), "truth_instance": int(tr["truth_instance"]), "class": int(el["class"]),
+               "position_m": dist, "radius_m": np.nan, "height_m": np.nan, "width_m": np.nan,
+               "plate_height_m": np.nan, "facing_deg": np.nan, "shape_ok": np.nan,
+               "shape": el["shape"], "truth_shape": tr["shape"]}
+        if el["shape"] == "cylinder":
+            row.update(radius_m=abs(el["radius"] - tr["radius"]), height_m=abs(el["height"] - tr["height"]))
+        else:
+            row.update(width_m=abs(el["width"] - tr["width"]), plate_height_m=abs(el["height"] - tr["height"]),
+                       facing_deg=abs(float(_wrap_deg(el["yaw"] - tr["yaw"]))),
+                       shape_ok=float(el["shape"] == tr["shape"]))
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["element", "truth_instance", "class", "position_m", "radius_m", "height_m",
+                                       "width_m", "plate_height_m", "facing_deg", "shape_ok", "shape", "truth_shape"])
+
+
+def map_quality(drive: RawDrive, table: pd.DataFrame, detections: pd.DataFrame, est_poses: pd.DataFrame,
+                params: QualityParams = QualityParams()) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(per-class summary of one sequence, per matched element errors). Summary columns: class,
+    frame (local / global), truth (instances considered), elements, matched, recall, precision,
+    median errors (position, radius, height, width, plate height, facing), shape accuracy."""
+    truth = truth_elements(drive.truth_objects())
+    true_poses = drive.truth_poses()
+    route = true_poses[["x", "y"]].to_numpy()
+    seen = pd.Series(detection_instances(drive, detections)).value_counts()
+    truth["detections"] = truth["truth_instance"].map(seen).fillna(0).astype(int)
+    truth = truth[(_distance_to_route(truth[["x", "y"]].to_numpy(), route) <= params.max_route_m)
+                  & (truth["detections"] >= params.min_detections)].reset_index(drop=True)
+    all_truth = truth_elements(drive.truth_objects())
+    summaries, errors_out = [], []
+    for frame, elements in (("local", correct_to_truth(table, detections, est_poses, true_poses)), ("global", table)):
+        near = elements[_distance_to_route(elements[["x", "y"]].to_numpy(), route) <= params.max_route_m] \
+            if len(elements) else elements
+        pairs = match(near, truth, params.match_m)
+        errors = element_errors(near, truth, pairs)
+        any_pairs = match(near, all_truth, params.match_m)  # precision: a match to any true element counts
+        errors_out.append(errors.assign(frame=frame))
+        for label in labels.OBJECT_CLASSES:
+            e = errors[errors["class"] == label]
+            n_truth = int((truth["label"] == label).sum())
+            n_el = int((near["class"] == label).sum()) if len(near) else 0
+            n_any = sum(1 for i, _, _ in any_pairs if near.iloc[i]["class"] == label)
+            summaries.append({
+                "class": labels.class_name(label), "frame": frame, "truth": n_truth, "elements": n_el,
+                "matched": len(e), "recall": len(e) / n_truth if n_truth else np.nan,
+                "precision": n_any / n_el if n_el else np.nan,
+                "median_position_m": e["position_m"].median(), "median_radius_m": e["radius_m"].median(),
+                "median_height_m": e["height_m"].median(), "median_width_m": e["width_m"].median(),
+                "median_plate_height_m": e["plate_height_m"].median(), "median_facing_deg": e["facing_deg"].median(),
+                "shape_accuracy": e["shape_ok"].mean()})
+    return pd.DataFrame(summaries), pd.concat(errors_out, ignore_index=True)
