@@ -41,9 +41,14 @@ def test_outputs_are_exactly_the_expected_ones(run):
         ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split.parquet", "tables"])
     for seq in ("ci_a", "ci_b"):
         assert sorted(p.name for p in (run / "results" / seq).iterdir()) == sorted(
-            ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json"])
-    assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == ["pose_quality.csv", "pose_quality.md"]
-    assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == ["city_tiny.png", "split.png"]
+            ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json", "map.parquet",
+             "map_rejected.parquet", "map.ply", "map_quality_counts.parquet", "map_quality_errors.parquet",
+             "reprojection.parquet"])
+    assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == sorted(
+        [f"{name}.{ext}" for name in ("pose_quality", "map_quality", "reprojection") for ext in ("csv", "md")]
+        + ["table1.csv", "table1.md", "table1.tex"])
+    assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == [
+        "city_tiny.png", "reprojection_ci_a.png", "reprojection_ci_b.png", "split.png"]
     assert sorted(p.name for p in (run / "results" / "drives").iterdir()) == ["ci_a", "ci_b"]
     assert not list((run / "results").rglob("*.tmp*")), "temporary files left behind"
 
@@ -136,6 +141,35 @@ def test_split_is_checked_and_follows_the_test_area(run):
         len(part[part["split"] == "test"].iloc[::5]) for _, part in split.groupby("sequence"))
     image = io.load_png(run / "results" / "figures" / "split.png")
     assert image.shape[0] > 400 and image.std() > 10
+
+
+def test_map_elements_table1_and_reprojection(run):
+    import pandas as pd
+
+    from xdmap.mapping.build import MAP_COLUMNS
+
+    split = pd.read_parquet(run / "results" / "split.parquet")
+    table1 = pd.read_csv(run / "results" / "tables" / "table1.csv")
+    assert list(table1["sequence"]) == ["ci_a", "ci_b", "Total"]
+    for seq in ("ci_a", "ci_b"):
+        m = pd.read_parquet(run / "results" / seq / "map.parquet")
+        assert list(m.columns) == [*MAP_COLUMNS, "detections"] and len(m) > 0
+        assert (m["n_detections"] >= 3).all() and m["element"].is_unique
+        row = table1[table1["sequence"] == seq].iloc[0]
+        assert row["n_P"] == (m["class"] == 1).sum() and row["n_TS"] == (m["class"] == 3).sum()
+        part = split[split["sequence"] == seq]
+        assert row["f_train"] == (part["split"] == "train").sum() and row["f_eval"] == part["evaluate"].sum()
+        errors = pd.read_parquet(run / "results" / seq / "map_quality_errors.parquet")
+        local = errors[errors["frame"] == "local"]
+        assert len(local) > 0 and local["position_m"].max() < 0.5
+        rejected = pd.read_parquet(run / "results" / seq / "map_rejected.parquet")
+        assert rejected["reason"].str.len().min() > 0
+    quality = pd.read_csv(run / "results" / "tables" / "map_quality.csv")
+    assert set(quality["sequence"]) == {"ci_a", "ci_b", "all"} and set(quality["frame"]) == {"local", "global"}
+    reprojection = pd.read_csv(run / "results" / "tables" / "reprojection.csv")
+    scores = pd.concat([pd.read_parquet(run / "results" / s / "reprojection.parquet") for s in ("ci_a", "ci_b")])
+    assert reprojection.iloc[-1]["instances"] == len(scores) > 0
+    assert reprojection.iloc[-1]["iou_map"] == pytest.approx(scores["iou_map"].mean())
 
 
 def test_rerun_has_nothing_to_do(run):

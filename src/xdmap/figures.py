@@ -85,3 +85,39 @@ def split_map(split: pd.DataFrame, areas: list, buffer_m: float, path: str | Pat
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
+
+
+def reprojection(drive, table: pd.DataFrame, detections: pd.DataFrame, track, scores: pd.DataFrame,
+                 max_range_m: float, path: str | Path, n_images: int = 3) -> None:
+    """A few images (those with the most scored instances): the detector's masks (left) and the
+    map rendered into the camera (right), coloured by class (the paper's Fig. 2, bottom row)."""
+    from xdmap.detect.base import mask_of
+    from xdmap.mapping.reproject import render_map
+
+    frames = scores["frame"].value_counts().index[:n_images].tolist() if len(scores) else \
+        drive.frames["frame"].iloc[: n_images].tolist()
+    fig, axes = plt.subplots(max(len(frames), 1), 2, figsize=(14, 2.6 * max(len(frames), 1)), dpi=110, squeeze=False)
+    class_of = dict(zip(table["element"], table["class"]))
+    t_of = dict(zip(drive.frames["frame"], drive.frames["t"]))
+    for row_axes, frame in zip(axes, frames):
+        image = drive.image(int(frame)).astype(np.float32) / 255.0
+        det_overlay = image.copy()
+        for _, det in detections[detections["frame"] == frame].iterrows():
+            det_overlay[mask_of(det)] = 0.4 * det_overlay[mask_of(det)] + 0.6 * np.array(labels.CLASSES[int(det["class"])][1]) / 255
+        T_wc = track.at(np.array([t_of[frame]]))[0] @ drive.meta.T_vehicle_camera
+        rendered = render_map(table, drive.meta.camera, T_wc, max_range_m)
+        map_overlay = image.copy()
+        for element in np.unique(rendered[rendered > 0]):
+            m = rendered == element
+            map_overlay[m] = 0.4 * map_overlay[m] + 0.6 * np.array(labels.CLASSES[int(class_of[element])][1]) / 255
+        part = scores[scores["frame"] == frame]
+        row_axes[0].imshow(det_overlay)
+        row_axes[0].set_title(f"frame {frame}: detector (mean IoU {part['iou_detector'].mean():.2f})", fontsize=9)
+        row_axes[1].imshow(map_overlay)
+        row_axes[1].set_title(f"map reprojected (mean IoU {part['iou_map'].mean():.2f})", fontsize=9)
+        for ax in row_axes:
+            ax.axis("off")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)

@@ -28,3 +28,23 @@ def write(table: pd.DataFrame, csv: str | Path, md: str | Path, digits: int = 3)
         table.to_csv(tmp, index=False)
     with io.atomic_path(md) as tmp:
         tmp.write_text(markdown(table, digits))
+
+
+def latex(table: pd.DataFrame, digits: int = 2, caption: str = "") -> str:
+    """A booktabs tabular of the table (floats with ``digits`` decimals)."""
+    cols = " ".join("l" if table[c].dtype == object else "r" for c in table.columns)
+    escape = str.maketrans({"_": r"\_", "%": r"\%", "&": r"\&"})
+    lines = [r"\begin{table}[t]", r"\centering"]
+    if caption:
+        lines.append(rf"\caption{{{caption.translate(escape)}}}")
+    lines += [rf"\begin{{tabular}}{{{cols}}}", r"\toprule",
+              " & ".join(str(c).translate(escape) for c in table.columns) + r" \\", r"\midrule"]
+    for row in table.itertuples(index=False):
+        lines.append(" & ".join(_cell(v, digits).translate(escape) for v in row) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_tex(table: pd.DataFrame, tex: str | Path, digits: int = 2, caption: str = "") -> None:
+    with io.atomic_path(tex) as tmp:
+        tmp.write_text(latex(table, digits, caption))

@@ -9,4 +9,7 @@ def final_targets_for(config: dict) -> list[str]:
     targets += [f"results/figures/city_{city}.png" for city in config["cities"]]
     targets += [f"results/{seq}/detections.parquet" for seq in config["sequences"]]
     targets += ["results/tables/pose_quality.csv", "results/split.parquet", "results/figures/split.png"]
+    targets += [f"results/{seq}/{name}" for seq in config["sequences"] for name in ("map.parquet", "map.ply")]
+    targets += [f"results/figures/reprojection_{seq}.png" for seq in config["sequences"]]
+    targets += ["results/tables/map_quality.csv", "results/tables/table1.csv", "results/tables/reprojection.csv"]
     return targets

@@ -34,6 +34,8 @@ properties:
   split: {$ref: "#/$defs/split"}
   detector: {$ref: "#/$defs/detector", default: {}}
   poses: {$ref: "#/$defs/poses", default: {}}
+  mapping: {$ref: "#/$defs/mapping", default: {}}
+  evaluation: {$ref: "#/$defs/evaluation", default: {}}
   training: {$ref: "#/$defs/training"}
 
 $defs:
@@ -299,6 +301,63 @@ $defs:
           level_sigma_deg: {type: number, exclusiveMinimum: 0, default: 0.2, description: "1-sigma of the roll/pitch prior around level (the attitude reference); with positions alone roll about a straight road is unobservable. Raise it for hilly drives."}
           gnss_max_offset_s: {type: number, exclusiveMinimum: 0, default: 0.5, description: A fix farther than this in time from every frame is not used (s).}
           max_iterations: {type: integer, minimum: 1, default: 100, description: Levenberg-Marquardt iterations.}
+  mapping:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: The semantic parametric map (results/{seq}/map.parquet), one primitive per object.
+    properties:
+      gate:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "Per detection: the LiDAR points in its mask, background behind it rejected by depth clustering (parallax)."
+        properties:
+          gap_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: A depth jump larger than gap_m + gap_rel * depth splits clusters (m).}
+          gap_rel: {type: number, minimum: 0, default: 0.03, description: Depth-proportional part of that jump.}
+          min_cluster_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: The nearest cluster with at least this share of the largest one is kept.}
+          max_edge_points: {type: integer, minimum: 3, default: 150, description: Outline rays kept per detection (evenly spaced).}
+      association:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Detections of one object across frames, class-consistent, in the world frame.
+        properties:
+          gate_m: {type: number, exclusiveMinimum: 0, default: 0.8, description: A detection joins the nearest element of its class within this distance (m).}
+          merge_m: {type: number, minimum: 0, default: 0.6, description: Elements of one class closer than this are merged (m).}
+          min_observations: {type: integer, minimum: 1, default: 3, description: Elements with fewer detections are rejected (one-off false positives).}
+      fit:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Least squares (soft-L1) over point-to-surface distances and outline rays.
+        properties:
+          point_sigma_m: {type: number, exclusiveMinimum: 0, default: 0.03, description: 1-sigma of a point's distance to the surface (m).}
+          pixel_sigma: {type: number, exclusiveMinimum: 0, default: 0.7, description: 1-sigma of a mask outline (px).}
+          loss_scale: {type: number, exclusiveMinimum: 0, default: 2.0, description: Knee of the soft-L1 loss, in sigmas.}
+          tilt_sigma: {type: number, exclusiveMinimum: 0, default: 0.01, description: Prior 1-sigma of a cylinder's tilt (m per m).}
+          fit_tilt: {type: boolean, default: true, description: Fit a small tilt of the cylinder axis.}
+          max_points: {type: integer, minimum: 10, default: 3000, description: Points per element used (evenly thinned).}
+          max_rays: {type: integer, minimum: 10, default: 3000, description: Outline rays per element used (evenly thinned).}
+          end_sigma_m: {type: number, exclusiveMinimum: 0, default: 2.0, description: "Weak prior of a cylinder's ends at its points' extent (m), for ends no image shows."}
+          trim_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: The refit drops residuals beyond this many robust sigmas.}
+          min_plane_points: {type: integer, minimum: 3, default: 15, description: A plate with this many points takes its facing from their plane.}
+          max_radius_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "Largest cylinder radius (m); points and rays farther from the axis (a mast's arm) are not its own."}
+      min_points: {type: integer, minimum: 3, default: 5, description: Elements with fewer points are rejected (degenerate).}
+      min_views: {type: integer, minimum: 1, default: 2, description: Elements seen in fewer frames are rejected (degenerate).}
+      min_detection_rate: {type: number, minimum: 0, maximum: 1, default: 0.2, description: Elements detected in fewer of the frames that see them are rejected (look-alikes).}
+      post_radius_m: {type: number, minimum: 0, default: 0.5, description: A pole this close to a sign is its post; the sign faces away from it (m).}
+  evaluation:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Evaluation against the synthetic truth (only rules that score read truth/).
+    properties:
+      match_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: An element matches a true object of its class within this distance (m).}
+      max_route_m: {type: number, exclusiveMinimum: 0, default: 50, description: Objects and elements farther from the route are not scored (m).}
+      min_detections: {type: integer, minimum: 1, default: 3, description: True objects seen by fewer detections are not scored.}
+      reprojection_every: {type: integer, minimum: 1, default: 5, description: Reprojection IoU is scored on every n-th frame.}
+      reprojection_range_m: {type: number, exclusiveMinimum: 0, default: 60, description: Elements farther than this are not drawn into the camera (m).}
   training:
     type: object
     additionalProperties: false

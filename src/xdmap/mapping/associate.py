@@ -28,7 +28,7 @@ CYLINDER_CLASSES = (labels.POLE, labels.TRAFFIC_LIGHT)
 @dataclass(frozen=True)
 class AssociationParams:
     gate_m: float = 0.8
-    merge_m: float = 0.4
+    merge_m: float = 0.6
     min_observations: int = 3
 
 

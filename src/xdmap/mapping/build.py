@@ -51,9 +51,9 @@ class MapParams:
     gate: GateParams = GateParams()
     association: AssociationParams = AssociationParams()
     fit: FitParams = FitParams()
-    min_points: int = 8
+    min_points: int = 5
     min_views: int = 2
-    min_detection_rate: float = 0.3
+    min_detection_rate: float = 0.2
     post_radius_m: float = 0.5
 
     @staticmethod

@@ -10,7 +10,8 @@ Cylinder (poles, traffic lights): axis foot (x, y, z), radius, top z, and an opt
 tilt (tx, ty) in m per m of height, with a weak prior towards upright. Point residual: radial
 distance to the axis minus the radius (and how far a point lies beyond either end). Ray
 residual: distance from the ray to the axis segment minus the radius (an outline ray grazes
-the cylinder).
+the cylinder); at the caps this treats the rim as the axis end point, good to about r / 2 for
+the height, which the tests bound.
 
 Upright shaped plate (signs): centre, facing yaw, width, height; rectangle, circle (height =
 width) or triangle (apex up). Point residuals: distance to the plane, and how far outside the
@@ -38,6 +39,7 @@ class FitParams:
     end_sigma_m: float = 2.0  # weak prior of the cylinder ends at the points' extent
     trim_sigmas: float = 3.0  # the refit drops residuals beyond this many robust sigmas
     min_plane_points: int = 15  # a plate with this many points takes its facing from their plane
+    max_radius_m: float = 0.5  # largest cylinder radius; points and rays farther from the axis are not its own
     fit_tilt: bool = True
     max_points: int = 3000
     max_rays: int = 3000
@@ -144,7 +146,9 @@ def fit_cylinder(ev: Evidence, params: FitParams) -> Fit:
     """Fit, then drop the points and rays that the fit calls outliers (beyond trim_sigmas robust
     sigmas: a mast's arm, a background point the gate let through) and fit again from there."""
     ev = ev.thinned(params)
-    first = _fit_cylinder_once(ev, params, _cylinder_init(ev))
+    theta0 = _cylinder_init(ev)
+    ev = _near_axis(ev, theta0[:2], params.max_radius_m + 0.2)
+    first = _fit_cylinder_once(ev, params, theta0)
     pr, rr = cylinder_residuals(first.x, ev, params)
     n = len(ev.points)
     radial = np.abs(pr[:n]) + pr[n:]
@@ -159,6 +163,21 @@ def fit_cylinder(ev: Evidence, params: FitParams) -> Fit:
     values = dict(zip(CYLINDER_NAMES, map(float, result.x)))
     return Fit("cylinder", values, _sigmas(result.jac, result.cost, CYLINDER_NAMES), _rms(pr[: len(ev.points)]), _rms(ray_px),
                float(result.cost), bool(result.success))
+
+
+def _near_axis(ev: Evidence, xy: np.ndarray, reach: float) -> Evidence:
+    """The points within ``reach`` (horizontally) of a vertical axis at xy, and the rays that pass
+    within reach of it: what lies farther (a mast's arm, a wall the gate let through) cannot be
+    this cylinder's surface or silhouette."""
+    keep_p = np.hypot(*(ev.points[:, :2] - xy).T) <= reach
+    o, d = ev.origins[:, :2] - xy, ev.rays[:, :2]
+    dn = np.linalg.norm(d, axis=1)
+    along = np.einsum("ij,ij->i", -o, d) / np.maximum(dn, 1e-9) ** 2
+    closest = o + np.clip(along, 0, None)[:, None] * d
+    keep_r = np.linalg.norm(closest, axis=1) <= reach
+    if keep_p.sum() < 3:
+        return ev
+    return Evidence(ev.points[keep_p], ev.origins[keep_r], ev.rays[keep_r], ev.pixel_rad[keep_r])
 
 
 def _cylinder_init(ev: Evidence) -> np.ndarray:
@@ -176,7 +195,7 @@ def _cylinder_init(ev: Evidence) -> np.ndarray:
 def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
     tilt = 0.1 if params.fit_tilt else 1e-9
     lower = np.array([-np.inf, -np.inf, -np.inf, 0.01, -np.inf, -tilt, -tilt])
-    upper = np.array([np.inf, np.inf, np.inf, 0.8, np.inf, tilt, tilt])
+    upper = np.array([np.inf, np.inf, np.inf, params.max_radius_m, np.inf, tilt, tilt])
     ends0 = theta0[[2, 4]].copy()
 
     def fun(theta):

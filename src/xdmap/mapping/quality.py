@@ -139,9 +139,9 @@ def element_errors(elements: pd.DataFrame, truth: pd.DataFrame, pairs) -> pd.Dat
 
 def map_quality(drive: RawDrive, table: pd.DataFrame, detections: pd.DataFrame, est_poses: pd.DataFrame,
                 params: QualityParams = QualityParams()) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(per-class summary of one sequence, per matched element errors). Summary columns: class,
-    frame (local / global), truth (instances considered), elements, matched, recall, precision,
-    median errors (position, radius, height, width, plate height, facing), shape accuracy."""
+    """(counts per class and frame (local / global): truth instances considered, elements within
+    max_route_m of the route, matched, matched_any (to any true element: precision); errors of
+    each matched element). :func:`summarise` turns them into rates and medians."""
     truth = truth_elements(drive.truth_objects())
     true_poses = drive.truth_poses()
     route = true_poses[["x", "y"]].to_numpy()
@@ -159,16 +159,62 @@ def map_quality(drive: RawDrive, table: pd.DataFrame, detections: pd.DataFrame, 
         any_pairs = match(near, all_truth, params.match_m)  # precision: a match to any true element counts
         errors_out.append(errors.assign(frame=frame))
         for label in labels.OBJECT_CLASSES:
-            e = errors[errors["class"] == label]
-            n_truth = int((truth["label"] == label).sum())
-            n_el = int((near["class"] == label).sum()) if len(near) else 0
-            n_any = sum(1 for i, _, _ in any_pairs if near.iloc[i]["class"] == label)
             summaries.append({
-                "class": labels.class_name(label), "frame": frame, "truth": n_truth, "elements": n_el,
-                "matched": len(e), "recall": len(e) / n_truth if n_truth else np.nan,
-                "precision": n_any / n_el if n_el else np.nan,
-                "median_position_m": e["position_m"].median(), "median_radius_m": e["radius_m"].median(),
-                "median_height_m": e["height_m"].median(), "median_width_m": e["width_m"].median(),
-                "median_plate_height_m": e["plate_height_m"].median(), "median_facing_deg": e["facing_deg"].median(),
-                "shape_accuracy": e["shape_ok"].mean()})
+                "class": labels.class_name(label), "frame": frame, "truth": int((truth["label"] == label).sum()),
+                "elements": int((near["class"] == label).sum()) if len(near) else 0,
+                "matched": int((errors["class"] == label).sum()),
+                "matched_any": sum(1 for i, _, _ in any_pairs if near.iloc[i]["class"] == label)})
     return pd.DataFrame(summaries), pd.concat(errors_out, ignore_index=True)
+
+
+def summarise(counts: pd.DataFrame, errors: pd.DataFrame) -> pd.DataFrame:
+    """Per class and frame (local / global): counts summed over the rows given (one sequence or
+    all), recall = matched / truth, precision = elements matching any true element / elements,
+    medians of the matched elements' errors, shape accuracy of the plates."""
+    rows = []
+    names = {labels.class_name(c): c for c in labels.OBJECT_CLASSES}
+    for (frame, name), part in counts.groupby(["frame", "class"], sort=False):
+        e = errors[(errors["frame"] == frame) & (errors["class"] == names[name])]
+        truth, elements = int(part["truth"].sum()), int(part["elements"].sum())
+        rows.append({"class": name, "frame": frame, "truth": truth, "elements": elements,
+                     "matched": int(part["matched"].sum()),
+                     "recall": part["matched"].sum() / truth if truth else np.nan,
+                     "precision": part["matched_any"].sum() / elements if elements else np.nan,
+                     "median_position_m": e["position_m"].median(), "median_radius_m": e["radius_m"].median(),
+                     "median_height_m": e["height_m"].median(), "median_width_m": e["width_m"].median(),
+                     "median_plate_height_m": e["plate_height_m"].median(),
+                     "median_facing_deg": e["facing_deg"].median(), "shape_accuracy": e["shape_ok"].mean()})
+    return pd.DataFrame(rows)
+
+
+def table1(poses: dict[str, pd.DataFrame], split: pd.DataFrame, maps: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """The paper's Table 1 from our data: per sequence the driven length (km, from the estimated
+    poses), training frames, evaluated test frames, and map elements per class; plus a total."""
+    rows = []
+    for seq, table in poses.items():
+        xy = table[["x", "y"]].to_numpy()
+        part = split[split["sequence"] == seq]
+        m = maps[seq]
+        rows.append({"sequence": seq, "length_km": float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() / 1000),
+                     "f_train": int((part["split"] == "train").sum()), "f_eval": int(part["evaluate"].sum()),
+                     "n_TS": int((m["class"] == labels.TRAFFIC_SIGN).sum()),
+                     "n_TL": int((m["class"] == labels.TRAFFIC_LIGHT).sum()),
+                     "n_P": int((m["class"] == labels.POLE).sum())})
+    out = pd.DataFrame(rows, columns=["sequence", "length_km", "f_train", "f_eval", "n_TS", "n_TL", "n_P"])
+    total = {"sequence": "Total", **{c: out[c].sum() for c in out.columns[1:]}}
+    return pd.concat([out, pd.DataFrame([total])], ignore_index=True)
+
+
+GOALS = {"recall": (">=", 0.95), "precision": (">=", 0.95), "median_position_m": ("<=", 0.05),
+         "median_radius_m": ("<=", 0.02), "median_width_m": ("<=", 0.05), "median_plate_height_m": ("<=", 0.05),
+         "shape_accuracy": (">=", 0.95)}
+"""Issue goals on the default synthetic drives (objects within 50 m seen by >= 3 detections)."""
+
+
+def quality_table(counts: pd.DataFrame, errors: pd.DataFrame) -> pd.DataFrame:
+    """summarise() per sequence and for all sequences together ('all'), local frame first."""
+    parts = [summarise(counts[counts["sequence"] == s], errors[errors["sequence"] == s]).assign(sequence=s)
+             for s in counts["sequence"].unique()]
+    parts.append(summarise(counts, errors).assign(sequence="all"))
+    table = pd.concat(parts, ignore_index=True)
+    return table[["sequence"] + [c for c in table.columns if c != "sequence"]]

@@ -29,7 +29,9 @@ from xdmap.motion import PoseTrack
 log = logging.getLogger(__name__)
 
 X = gtsam.symbol_shorthand.X  # pose of frame k
-B = gtsam.symbol_shorthand.B  # GNSS bias at frame k (world frame, m)
+G = gtsam.symbol_shorthand.G  # position of frame k (a Point3 copy of X_k's translation)
+N = gtsam.symbol_shorthand.N  # negated GNSS bias at frame k (world frame, m)
+O = gtsam.symbol_shorthand.O  # the origin, pinned: ties G_k to X_k
 
 
 @dataclass(frozen=True)
@@ -74,32 +76,29 @@ def _nearest(sorted_times: np.ndarray, query: np.ndarray) -> tuple[np.ndarray, n
     return pick, np.abs(sorted_times[pick] - query)
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _gnss_with_bias(fix: np.ndarray, lever: np.ndarray):
-    """Error of a fix against pose X and bias B: t + R lever + b - fix (Jacobians for Pose3's retract)."""
-    def error(factor: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
-        pose = values.atPose3(factor.keys()[0])
-        R = pose.rotation().matrix()
-        e = pose.translation() + R @ lever + values.atPoint3(factor.keys()[1]) - fix
-        if H is not None:
-            H[0] = np.hstack([-R @ _skew(lever), R])
-            H[1] = np.eye(3)
-        return e
-    return error
-
-
-def _gauss_markov(phi: float):
-    """Error b1 - phi b0 of a first-order Gauss-Markov step."""
-    def error(factor: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
-        e = values.atPoint3(factor.keys()[1]) - phi * values.atPoint3(factor.keys()[0])
-        if H is not None:
-            H[0] = -phi * np.eye(3)
-            H[1] = np.eye(3)
-        return e
-    return error
+def _add_bias_states(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, t: np.ndarray,
+                     initial_T: np.ndarray, params: FusionParams) -> None:
+    """Per frame: G_k, a copy of the position t_k (tied to X_k through a shared origin O), and
+    N_k = -b_k, the negated GNSS bias, a first-order Gauss-Markov chain N_k+1 = phi N_k + w.
+    Everything is a built-in C++ factor: Python factors make each evaluation copy the whole
+    Values and the optimisation quadratic in the number of frames."""
+    tight = gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)  # 1 mm: exact for GNSS, well conditioned
+    values.insert(O(0), np.zeros(3))
+    graph.add(gtsam.PriorFactorPoint3(O(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)))
+    sigma_b = params.gnss_bias_sigma_m
+    for k in range(len(t)):
+        values.insert(G(k), initial_T[k][:3, 3].copy())
+        values.insert(N(k), np.zeros(3))
+        graph.add(gtsam.ReferenceFrameFactorPoint3Pose3(O(0), X(k), G(k), tight))  # G_k = X_k * 0 = t_k
+    graph.add(gtsam.PriorFactorPoint3(N(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, sigma_b)))
+    for k in range(len(t) - 1):
+        phi = float(np.exp(-(t[k + 1] - t[k]) / params.gnss_bias_tau_s))
+        step = gtsam.noiseModel.Isotropic.Sigma(3, sigma_b * np.sqrt(1.0 - phi**2))
+        jacobian = gtsam.JacobianFactor(N(k), -phi * np.eye(3), N(k + 1), np.eye(3), np.zeros(3), step)
+        lin = gtsam.Values()
+        lin.insert(N(k), np.zeros(3))
+        lin.insert(N(k + 1), np.zeros(3))
+        graph.add(gtsam.LinearContainerFactor(jacobian, lin))  # exact: the step is linear in N
 
 
 def _chain(motions: list[Motion]) -> np.ndarray:
@@ -155,24 +154,20 @@ def fuse(t: np.ndarray, motions: list[Motion], gnss: pd.DataFrame, params: Fusio
     track = PoseTrack(t, initial_T, margin_s=params.gnss_max_offset_s) if len(t) > 1 else None
     huber = gtsam.noiseModel.mEstimator.Huber.Create(params.gnss_huber_k)
     with_bias = params.gnss_bias_sigma_m > 0
+    if with_bias:
+        _add_bias_states(graph, values, t, initial_T, params)
     for i in np.flatnonzero(use):
         k = int(k_near[i])
         lever = (se3.inverse(initial_T[k]) @ track.at(fix_t[i])[0])[:3, 3] if track is not None else np.zeros(3)
         sxy, sz = float(gnss["sigma_xy"].iat[i]), float(gnss["sigma_z"].iat[i])
         noise = gtsam.noiseModel.Robust.Create(huber, gtsam.noiseModel.Diagonal.Sigmas(np.array([sxy, sxy, sz])))
         if with_bias:
-            graph.add(gtsam.CustomFactor(noise, [X(k), B(k)], _gnss_with_bias(fixes[i].copy(), lever)))
+            # t_k + b_k = fix - R_k lever: the lever arm (< 1 m) turned with the initial rotation,
+            # good to a millimetre, keeps the factor linear: (G_k - N_k) = z with N = -b
+            z = fixes[i] - initial_T[k][:3, :3] @ lever
+            graph.add(gtsam.BetweenFactorPoint3(N(k), G(k), z, noise))
         else:
             graph.add(gtsam.GPSFactorArm(X(k), fixes[i], lever, noise))
-    if with_bias:
-        sigma_b = params.gnss_bias_sigma_m
-        for k in range(len(t)):
-            values.insert(B(k), np.zeros(3))
-        graph.add(gtsam.PriorFactorPoint3(B(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, sigma_b)))
-        for k in range(len(t) - 1):
-            phi = float(np.exp(-(t[k + 1] - t[k]) / params.gnss_bias_tau_s))
-            step = gtsam.noiseModel.Isotropic.Sigma(3, sigma_b * np.sqrt(1.0 - phi**2))
-            graph.add(gtsam.CustomFactor(step, [B(k), B(k + 1)], _gauss_markov(phi)))
     without = int((_nearest(fix_t, t)[1] > params.gnss_max_offset_s).sum())
     if without:
         log.warning("%s: %d of %d frames have no GNSS fix within %.2f s; odometry bridges them (see their sigmas)",

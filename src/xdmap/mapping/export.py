@@ -1,0 +1,69 @@
+"""The map as a triangle mesh (PLY) for viewers: cylinders and plates coloured by class."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pandas as pd
+
+from xdmap import io, labels
+
+
+def plate_outline(shape: str, width: float, height: float, n: int = 32) -> np.ndarray:
+    """[K,2] outline (u across, v up) of a plate shape, counter-clockwise, centred."""
+    if shape == "rectangle":
+        return np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [width / 2, height / 2]
+    if shape == "triangle":
+        return np.array([[-width / 2, -height / 2], [width / 2, -height / 2], [0.0, height / 2]])
+    if shape == "circle":
+        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        return np.stack([np.cos(a), np.sin(a)], axis=1) * width / 2
+    raise ValueError(f"unknown plate shape '{shape}'")
+
+
+def plate_corners(row: pd.Series) -> np.ndarray:
+    """[K,3] world outline of a plate row."""
+    uv = plate_outline(row["shape"], row["width"], row["height"])
+    across = np.array([-np.sin(row["yaw"]), np.cos(row["yaw"]), 0.0])
+    return np.array([row["x"], row["y"], row["z"]]) + uv[:, :1] * across + uv[:, 1:] * np.array([0.0, 0.0, 1.0])
+
+
+def cylinder_axis(row: pd.Series) -> tuple[np.ndarray, np.ndarray]:
+    foot = np.array([row["x"], row["y"], row["z"]])
+    top = foot + np.array([row["tilt_x"] * row["height"], row["tilt_y"] * row["height"], row["height"]])
+    return foot, top
+
+
+def map_mesh(table: pd.DataFrame) -> o3d.geometry.TriangleMesh:
+    mesh = o3d.geometry.TriangleMesh()
+    for _, row in table.iterrows():
+        colour = np.array(labels.CLASSES[int(row["class"])][1]) / 255.0
+        if row["shape"] == "cylinder":
+            part = o3d.geometry.TriangleMesh.create_cylinder(row["radius"], row["height"], 24, 1)
+            foot, top = cylinder_axis(row)
+            axis = (top - foot) / np.linalg.norm(top - foot)
+            v = np.cross([0.0, 0.0, 1.0], axis)
+            angle = np.arccos(np.clip(axis[2], -1, 1))
+            R = o3d.geometry.get_rotation_matrix_from_axis_angle(v / max(np.linalg.norm(v), 1e-12) * angle)
+            part.rotate(R, center=np.zeros(3))
+            part.translate((foot + top) / 2)
+        else:
+            corners = plate_corners(row)
+            centre = corners.mean(0)
+            verts = np.vstack([centre, corners])
+            k = len(corners)
+            tris = [[0, 1 + i, 1 + (i + 1) % k] for i in range(k)] + [[0, 1 + (i + 1) % k, 1 + i] for i in range(k)]
+            part = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(verts), o3d.utility.Vector3iVector(tris))
+        part.paint_uniform_color(colour)
+        mesh += part
+    return mesh
+
+
+def save_ply(path: str | Path, table: pd.DataFrame) -> None:
+    """Write the map mesh atomically (an empty map gives a valid, empty PLY)."""
+    mesh = map_mesh(table)
+    with io.atomic_path(path) as tmp:
+        if not o3d.io.write_triangle_mesh(str(tmp), mesh, write_ascii=len(mesh.vertices) == 0):
+            raise OSError(f"{path}: Open3D could not write the PLY mesh")

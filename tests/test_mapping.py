@@ -1,0 +1,186 @@
+"""The parametric map: parallax gate, association, primitive fits with known answers, quality,
+reprojection, Table 1 and the PLY export."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import open3d as o3d
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.mapping_scenes import CAMERA, camera_pose, cylinder_evidence, plate_evidence
+from xdmap import labels
+from xdmap.detect import masks
+from xdmap.drive import RawDrive
+from xdmap.mapping.associate import AssociationParams, associate
+from xdmap.mapping.build import MAP_COLUMNS, MapParams, build_map
+from xdmap.mapping.export import save_ply
+from xdmap.mapping.fit import Evidence, FitParams, fit_cylinder, fit_sign, plate_sdf
+from xdmap.mapping.observations import GateParams, Observation, depth_gate
+from xdmap.mapping.quality import match, quality_table, summarise, table1
+from xdmap.mapping.reproject import render_map
+from xdmap.poses.estimate import load_poses
+
+
+def test_edge_points_lie_half_a_pixel_outside_the_mask():
+    mask = np.zeros((6, 8), bool)
+    mask[2:4, 3:5] = True
+    edges = masks.edge_points(mask)
+    assert len(edges) == 8
+    assert edges[:, 0].min() == 2.5 and edges[:, 0].max() == 4.5 and edges[:, 1].min() == 1.5 and edges[:, 1].max() == 3.5
+    border = np.zeros((6, 8), bool)
+    border[0:2, 0:2] = True  # in the image corner: only the two inner sides are silhouette
+    assert len(masks.edge_points(border)) == 4 and len(masks.edge_points(border, drop_border=False)) == 8
+
+
+def test_depth_gate_keeps_the_pole_in_front_of_the_wall():
+    rng = np.random.default_rng(0)
+    pole = rng.normal(10.0, 0.03, 10)
+    wall = rng.normal(20.0, 0.05, 30)
+    stray = np.array([4.0, 4.1])  # two points of something in front, too few to be the object
+    keep = depth_gate(np.concatenate([stray, pole, wall]), GateParams())
+    assert not keep[:2].any() and keep[2:12].all() and not keep[12:].any()
+    assert depth_gate(np.zeros(0), GateParams()).shape == (0,)
+
+
+def test_cylinder_fit_recovers_a_known_pole():
+    ev, views = cylinder_evidence(r=0.1, z0=0.12, z1=5.0)
+    fit = fit_cylinder(ev, FitParams())
+    p = fit.params
+    assert np.hypot(p["x"] - 12.0, p["y"] - 4.0) < 0.01
+    assert p["radius"] == pytest.approx(0.1, abs=0.005)
+    # the ends: the outline model treats a cap edge as the end point of the axis (good to ~r/2)
+    assert p["z_top"] == pytest.approx(5.0, abs=0.1) and p["z"] == pytest.approx(0.12, abs=0.1)
+    assert fit.rms_rays_px < 1.0 and fit.sigma["radius"] < 0.01
+
+
+def test_cylinder_fit_survives_parallax_contamination_and_a_partial_view():
+    """Only the bottom third carries LiDAR points, and 40 points of a wall 6 m behind leaked in:
+    the top comes from the outline rays, the wall is trimmed."""
+    ev, _ = cylinder_evidence(r=0.15, z1=6.0, visible_fraction=0.33, seed=3)
+    rng = np.random.default_rng(1)
+    wall = np.c_[np.full(40, 18.0) + rng.normal(0, 0.02, 40), rng.uniform(3.8, 4.2, 40), rng.uniform(0.2, 2.0, 40)]
+    ev = Evidence(np.vstack([ev.points, wall]), ev.origins, ev.rays, ev.pixel_rad)
+    p = fit_cylinder(ev, FitParams()).params
+    assert np.hypot(p["x"] - 12.0, p["y"] - 4.0) < 0.03
+    assert p["radius"] == pytest.approx(0.15, abs=0.02)
+    assert p["z_top"] == pytest.approx(6.0, abs=0.15)
+
+
+@pytest.mark.parametrize("shape, w, h", [("rectangle", 0.9, 0.6), ("circle", 0.7, 0.7), ("triangle", 1.0, 0.87)])
+def test_sign_fit_recovers_shape_size_and_facing(shape, w, h):
+    ev, _ = plate_evidence(shape, w=w, h=h, yaw=np.pi + 0.1, seed=2)
+    fit, costs = fit_sign(ev, FitParams())
+    assert fit.shape == shape and min(costs, key=costs.get) == shape
+    p = fit.params
+    assert np.linalg.norm([p["x"] - 15.0, p["y"] - 4.0, p["z"] - 2.6]) < 0.02
+    assert p["width"] == pytest.approx(w, abs=0.03) and p["height"] == pytest.approx(h, abs=0.03)
+    facing_error = (p["yaw"] - (np.pi + 0.1) + np.pi / 2) % np.pi - np.pi / 2  # the plane, mod pi
+    assert abs(np.degrees(facing_error)) < 1.0
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.sampled_from(["rectangle", "circle", "triangle"]), st.floats(0.3, 1.5), st.floats(0.3, 1.5),
+       st.floats(-1, 1), st.floats(-1, 1))
+def test_plate_sdf_is_negative_inside_and_zero_on_the_outline(shape, w, h, u, v):
+    h = w if shape == "circle" else h
+    d = plate_sdf(shape, np.array([u]), np.array([v]), w, h)[0]
+    inside = {"rectangle": abs(u) < w / 2 and abs(v) < h / 2, "circle": np.hypot(u, v) < w / 2,
+              "triangle": v > -h / 2 and abs(u) < (w / 2) * (h / 2 - v) / h}[shape]
+    assert (d < 0) == inside or abs(d) < 1e-9
+    # scaling the point onto the boundary along a ray from the centre gives zero distance
+    corners = {"rectangle": (w / 2, h / 2), "circle": (w / 2 * np.cos(0.3), w / 2 * np.sin(0.3)),
+               "triangle": (0.0, h / 2)}[shape]
+    assert abs(plate_sdf(shape, np.array([corners[0]]), np.array([corners[1]]), w, h)[0]) < 1e-9
+
+
+def _obs(detection, frame, label, centre, n=10, rng=None, origin=(0.0, 0.0, 1.5)):
+    rng = rng or np.random.default_rng(detection)
+    points = np.asarray(centre) + rng.normal(0, 0.03, (n, 3)) * [1, 1, 10] if n else np.zeros((0, 3))
+    origin = np.asarray(origin, float)
+    ray = np.asarray(centre, float) - origin
+    return Observation(detection, frame, label, points, origin, np.zeros((0, 3)), ray / np.linalg.norm(ray),
+                       1 / 400, n)
+
+
+def test_association_groups_views_merges_fragments_and_drops_one_offs():
+    obs = [_obs(i, i, labels.POLE, (10.0, 3.0, 2.0)) for i in range(5)]  # pole A, 5 views
+    obs += [_obs(10 + i, i, labels.POLE, (13.0, 3.0, 2.0)) for i in range(4)]  # pole B, 3 m away
+    obs += [_obs(20, 2, labels.POLE, (10.3, 3.0, 2.0))]  # a fragment of A, 0.3 m off
+    obs += [_obs(30, 3, labels.TRAFFIC_SIGN, (10.0, 3.0, 2.5))]  # a sign at A: another class, one-off
+    obs += [_obs(40, 9, labels.POLE, (13.0, 3.0, 2.0), n=0, origin=(0.0, 3.2, 1.5))]  # B seen without points
+    groups, rejected = associate(obs, AssociationParams(gate_m=0.8, merge_m=0.4, min_observations=3))
+    as_ids = sorted(sorted(obs[i].detection for i in g) for g in groups)
+    assert as_ids == [[0, 1, 2, 3, 4, 20], [10, 11, 12, 13, 40]]
+    assert [[obs[i].detection for i in g] for g in rejected] == [[30]]
+
+
+def test_empty_detections_give_an_empty_map_and_a_warning(ci_drive, caplog):
+    drive = RawDrive.open(ci_drive)
+    from xdmap.detect.base import SCHEMA
+
+    empty = pd.DataFrame({name: pd.Series(dtype="object") for name in SCHEMA.names})
+    with caplog.at_level(logging.WARNING):
+        table, rejected = build_map(drive, empty, None, MapParams())
+    assert len(table) == 0 and list(table.columns)[: len(MAP_COLUMNS)] == list(MAP_COLUMNS) and len(rejected) == 0
+    assert "no detections; the map is empty" in caplog.text
+
+
+def test_render_map_draws_a_sign_straight_ahead_where_it_projects():
+    origin, R = camera_pose(0.0, 0.0, 0.0)
+    T_wc = np.eye(4)
+    T_wc[:3, :3], T_wc[:3, 3] = R, origin
+    sign = pd.DataFrame([{"element": 7, "class": 3, "shape": "rectangle", "x": 10.0, "y": 0.0, "z": 1.5,
+                          "yaw": np.pi, "width": 1.0, "height": 0.8, "radius": np.nan, "tilt_x": np.nan,
+                          "tilt_y": np.nan}])
+    ids = render_map(sign, CAMERA, T_wc, 60.0)
+    f = CAMERA.K[0, 0]
+    rows, cols = np.nonzero(ids == 7)
+    assert np.ptp(cols) + 1 == pytest.approx(f * 1.0 / 10.0, abs=2) and np.ptp(rows) + 1 == pytest.approx(f * 0.08, abs=2)
+    assert abs(cols.mean() - CAMERA.K[0, 2]) < 1 and abs(rows.mean() - CAMERA.K[1, 2]) < 1
+    assert not render_map(sign.assign(x=-10.0), CAMERA, T_wc, 60.0).any()  # behind the camera
+
+
+def test_quality_summary_and_table1_known_counts():
+    truth = pd.DataFrame({"truth_instance": [1, 2, 3], "label": [1, 1, 3], "shape": ["cylinder", "cylinder", "circle"],
+                          "x": [0.0, 5.0, 9.0], "y": [0.0, 0.0, 0.0], "z": [0.0, 0.0, 2.0]})
+    elements = pd.DataFrame({"element": [1, 2, 3], "class": [1, 1, 3], "x": [0.1, 20.0, 9.0], "y": [0.0, 0.0, 0.3],
+                             "z": [0.0, 0.0, 2.0]})
+    pairs = match(elements, truth, 0.5)
+    assert sorted((i, j) for i, j, _ in pairs) == [(0, 0), (2, 2)]
+    counts = pd.DataFrame([{"class": "pole", "frame": "local", "truth": 2, "elements": 2, "matched": 1, "matched_any": 1,
+                            "sequence": "a"}])
+    errors = pd.DataFrame([{"element": 1, "truth_instance": 1, "class": 1, "position_m": 0.1, "radius_m": 0.01,
+                            "height_m": 0.2, "width_m": np.nan, "plate_height_m": np.nan, "facing_deg": np.nan,
+                            "shape_ok": np.nan, "frame": "local", "sequence": "a"}])
+    row = summarise(counts, errors).iloc[0]
+    assert (row["recall"], row["precision"], row["median_position_m"]) == (0.5, 0.5, 0.1)
+    assert list(quality_table(counts, errors)["sequence"]) == ["a", "all"]
+    poses = pd.DataFrame({"x": [0.0, 3.0, 3.0], "y": [0.0, 4.0, 4.0]})
+    split = pd.DataFrame({"sequence": "a", "split": ["train", "test", "test"], "evaluate": [False, True, False]})
+    maps = {"a": pd.DataFrame({"class": [1, 1, 2, 3]})}
+    t1 = table1({"a": poses}, split, maps)
+    assert t1.iloc[0][["length_km", "f_train", "f_eval", "n_TS", "n_TL", "n_P"]].tolist() == [0.005, 1, 1, 1, 1, 2]
+    assert t1.iloc[-1]["sequence"] == "Total"
+
+
+def test_map_of_a_simulated_drive_exports_a_ply(ci_drive, ci_config, tmp_path):
+    from xdmap.detect.base import detect_drive, make_detector
+    from xdmap.poses.estimate import PoseParams, estimate_poses
+
+    drive = RawDrive.open(ci_drive)
+    detections = detect_drive(make_detector(ci_config["detector"], drive, ci_config["seed"]), drive)
+    estimate_poses(drive, PoseParams()).to_parquet(tmp_path / "poses.parquet")
+    _, track = load_poses(tmp_path / "poses.parquet")
+    table, rejected = build_map(drive, detections, track, MapParams.from_config(ci_config["mapping"]))
+    assert len(table) >= 3 and set(table["class"]) <= set(labels.OBJECT_CLASSES)
+    assert (table["n_detections"] >= 3).all() and len(rejected) > 0 and rejected["reason"].str.len().min() > 0
+    used = [d for ds in table["detections"] for d in ds]
+    assert len(used) == len(set(used))  # a detection belongs to one element
+    save_ply(tmp_path / "map.ply", table)
+    mesh = o3d.io.read_triangle_mesh(str(tmp_path / "map.ply"))
+    assert len(mesh.triangles) > 10 * len(table)

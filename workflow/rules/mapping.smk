@@ -1,0 +1,165 @@
+# Stage 3: the semantic parametric map per sequence (DESIGN section 1, steps 3-4), its quality
+# against the truth, the paper's Table 1 and the reprojection of the map into the camera.
+
+
+rule fit_map:
+    input:
+        drive="results/drives/{seq}",
+        detections="results/{seq}/detections.parquet",
+        poses="results/{seq}/poses.parquet",
+        split="results/split.parquet",
+    output:
+        map="results/{seq}/map.parquet",
+        rejected="results/{seq}/map_rejected.parquet",
+        ply="results/{seq}/map.ply",
+    log:
+        "results/logs/fit_map/{seq}.log",
+    benchmark:
+        "results/benchmarks/fit_map/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=120,
+    params:
+        mapping=config["mapping"],
+    script:
+        "../scripts/fit_map.py"
+
+
+rule map_quality:
+    input:
+        drive="results/drives/{seq}",
+        map="results/{seq}/map.parquet",
+        detections="results/{seq}/detections.parquet",
+        poses="results/{seq}/poses.parquet",
+    output:
+        counts="results/{seq}/map_quality_counts.parquet",
+        errors="results/{seq}/map_quality_errors.parquet",
+    log:
+        "results/logs/map_quality/{seq}.log",
+    benchmark:
+        "results/benchmarks/map_quality/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        evaluation=config["evaluation"],
+    script:
+        "../scripts/map_quality.py"
+
+
+rule map_table:
+    input:
+        counts=expand(
+            "results/{seq}/map_quality_counts.parquet", seq=config["sequences"]
+        ),
+        errors=expand(
+            "results/{seq}/map_quality_errors.parquet", seq=config["sequences"]
+        ),
+    output:
+        csv=report(
+            "results/tables/map_quality.csv",
+            caption="../report/map_quality.rst",
+            category="Map",
+        ),
+        md="results/tables/map_quality.md",
+    log:
+        "results/logs/map_table.log",
+    benchmark:
+        "results/benchmarks/map_table.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/map_table.py"
+
+
+rule table1:
+    input:
+        poses=expand("results/{seq}/poses.parquet", seq=config["sequences"]),
+        maps=expand("results/{seq}/map.parquet", seq=config["sequences"]),
+        split="results/split.parquet",
+    output:
+        csv=report(
+            "results/tables/table1.csv",
+            caption="../report/table1.rst",
+            category="Tables",
+        ),
+        md="results/tables/table1.md",
+        tex="results/tables/table1.tex",
+    log:
+        "results/logs/table1.log",
+    benchmark:
+        "results/benchmarks/table1.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        sequences=list(config["sequences"]),
+    script:
+        "../scripts/table1.py"
+
+
+rule reproject:
+    input:
+        drive="results/drives/{seq}",
+        map="results/{seq}/map.parquet",
+        detections="results/{seq}/detections.parquet",
+        poses="results/{seq}/poses.parquet",
+        errors="results/{seq}/map_quality_errors.parquet",
+    output:
+        scores="results/{seq}/reprojection.parquet",
+        figure=report(
+            "results/figures/reprojection_{seq}.png",
+            caption="../report/reprojection.rst",
+            category="Map",
+        ),
+    log:
+        "results/logs/reproject/{seq}.log",
+    benchmark:
+        "results/benchmarks/reproject/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        evaluation=config["evaluation"],
+    script:
+        "../scripts/reproject.py"
+
+
+rule reprojection_table:
+    input:
+        scores=expand("results/{seq}/reprojection.parquet", seq=config["sequences"]),
+    output:
+        csv=report(
+            "results/tables/reprojection.csv",
+            caption="../report/reprojection.rst",
+            category="Map",
+        ),
+        md="results/tables/reprojection.md",
+    log:
+        "results/logs/reprojection_table.log",
+    benchmark:
+        "results/benchmarks/reprojection_table.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/reprojection_table.py"
