@@ -21,7 +21,7 @@ from xdmap.mapping.build import MAP_COLUMNS, MapParams, build_map
 from xdmap.mapping.export import save_ply
 from xdmap.mapping.fit import Evidence, FitParams, fit_cylinder, fit_sign, plate_sdf
 from xdmap.mapping.observations import GateParams, Observation, depth_gate
-from xdmap.mapping.quality import match, quality_table, summarise, table1
+from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map
 from xdmap.poses.estimate import load_poses
 
@@ -184,3 +184,13 @@ def test_map_of_a_simulated_drive_exports_a_ply(ci_drive, ci_config, tmp_path):
     save_ply(tmp_path / "map.ply", table)
     mesh = o3d.io.read_triangle_mesh(str(tmp_path / "map.ply"))
     assert len(mesh.triangles) > 10 * len(table)
+    # scoring: the fitted map finds true objects; an empty map scores zero recall and still runs
+    poses = pd.read_parquet(tmp_path / "poses.parquet")
+    counts, errors = map_quality(drive, table, detections, poses)
+    local = summarise(counts, errors).query("frame == 'local'")
+    assert local["matched"].sum() >= 3 and errors.query("frame == 'local'")["position_m"].max() < 0.5
+    empty, _ = build_map(drive, detections.iloc[:0], track, MapParams())
+    counts, errors = map_quality(drive, empty, detections.iloc[:0], poses)
+    assert counts["matched"].sum() == 0 and len(errors) == 0
+    save_ply(tmp_path / "empty.ply", empty)
+    assert len(o3d.io.read_triangle_mesh(str(tmp_path / "empty.ply")).vertices) == 0

@@ -11,6 +11,10 @@ import pandas as pd
 from xdmap import io, labels
 
 
+EMPTY_PLY = ("ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+             "element face 0\nproperty list uchar int vertex_indices\nend_header\n")
+
+
 def plate_outline(shape: str, width: float, height: float, n: int = 32) -> np.ndarray:
     """[K,2] outline (u across, v up) of a plate shape, counter-clockwise, centred."""
     if shape == "rectangle":
@@ -65,5 +69,7 @@ def save_ply(path: str | Path, table: pd.DataFrame) -> None:
     """Write the map mesh atomically (an empty map gives a valid, empty PLY)."""
     mesh = map_mesh(table)
     with io.atomic_path(path) as tmp:
-        if not o3d.io.write_triangle_mesh(str(tmp), mesh, write_ascii=len(mesh.vertices) == 0):
+        if len(mesh.vertices) == 0:  # Open3D refuses to write an empty mesh; an empty PLY is valid
+            tmp.write_text(EMPTY_PLY)
+        elif not o3d.io.write_triangle_mesh(str(tmp), mesh):
             raise OSError(f"{path}: Open3D could not write the PLY mesh")

@@ -151,7 +151,7 @@ def fit_cylinder(ev: Evidence, params: FitParams) -> Fit:
     first = _fit_cylinder_once(ev, params, theta0)
     pr, rr = cylinder_residuals(first.x, ev, params)
     n = len(ev.points)
-    radial = np.abs(pr[:n]) + pr[n:]
+    radial = np.abs(pr[:n])  # off the surface; a point beyond an end says the cylinder is longer: kept
     keep_p = radial <= max(params.trim_sigmas * 1.4826 * np.median(radial), 2 * params.point_sigma_m)
     keep_r = np.abs(rr) <= max(params.trim_sigmas * 1.4826 * np.median(np.abs(rr)), 2.0)
     if keep_p.sum() >= 3:
