@@ -80,8 +80,9 @@ def _add_bias_states(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, t:
                      initial_T: np.ndarray, params: FusionParams) -> None:
     """Per frame: G_k, a copy of the position t_k (tied to X_k through a shared origin O), and
     N_k = -b_k, the negated GNSS bias, a first-order Gauss-Markov chain N_k+1 = phi N_k + w.
-    Everything is a built-in C++ factor: Python factors make each evaluation copy the whole
-    Values and the optimisation quadratic in the number of frames."""
+    Everything is a built-in C++ factor: with Python CustomFactors the optimisation time grew
+    faster than linearly (11 s at 1,500 frames, 316 s at 5,000), spent inside GTSAM's optimize
+    rather than in the Python error functions."""
     tight = gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)  # 1 mm: exact for GNSS, well conditioned
     values.insert(O(0), np.zeros(3))
     graph.add(gtsam.PriorFactorPoint3(O(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1e-3)))
