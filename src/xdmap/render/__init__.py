@@ -1,0 +1,1 @@
+"""Spherical (range-image) projection and the pseudo-label renderers."""
