@@ -15,6 +15,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/simulate.smk"
 include: "workflow/rules/poses.smk"
 include: "workflow/rules/mapping.smk"
+include: "workflow/rules/labels.smk"
 
 
 rule all:

@@ -12,4 +12,5 @@ def final_targets_for(config: dict) -> list[str]:
     targets += [f"results/{seq}/{name}" for seq in config["sequences"] for name in ("map.parquet", "map.ply")]
     targets += [f"results/figures/reprojection_{seq}.png" for seq in config["sequences"]]
     targets += ["results/tables/map_quality.csv", "results/tables/table1.csv", "results/tables/reprojection.csv"]
+    targets += ["results/tables/label_quality.csv"]
     return targets

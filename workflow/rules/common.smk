@@ -8,6 +8,7 @@ validate_config(config, source="config")
 wildcard_constraints:
     seq="|".join(config["sequences"]),
     city="|".join(config["cities"]),
+    variant="|".join(config["labels"]["variants"]),
 
 
 def final_targets():

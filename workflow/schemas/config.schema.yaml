@@ -36,6 +36,7 @@ properties:
   poses: {$ref: "#/$defs/poses", default: {}}
   mapping: {$ref: "#/$defs/mapping", default: {}}
   evaluation: {$ref: "#/$defs/evaluation", default: {}}
+  labels: {$ref: "#/$defs/labels", default: {}}
   training: {$ref: "#/$defs/training"}
 
 $defs:
@@ -358,6 +359,25 @@ $defs:
       min_detections: {type: integer, minimum: 1, default: 3, description: True objects seen by fewer detections are not scored.}
       reprojection_every: {type: integer, minimum: 1, default: 5, description: Reprojection IoU is scored on every n-th frame.}
       reprojection_range_m: {type: number, exclusiveMinimum: 0, default: 60, description: Elements farther than this are not drawn into the camera (m).}
+  labels:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Pseudo labels (DESIGN section 5) for every variant of the experiment matrix.
+    properties:
+      variants:
+        type: array
+        description: "Variants to render, {xdmap|b1|b2}_r<range m>_f<rate Hz, p for a point>_{mc|nomc}; default: the paper's matrix (12)."
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [b1_r50_f10_nomc, b1_r50_f10_mc, b2_r50_f10_nomc, b2_r50_f10_mc, xdmap_r50_f10_nomc, xdmap_r50_f10_mc, xdmap_r30_f10_nomc, xdmap_r30_f10_mc, xdmap_r70_f10_nomc, xdmap_r70_f10_mc, xdmap_r50_f0p5_mc, xdmap_r50_f2_mc]
+      min_pixels: {type: integer, minimum: 1, default: 2, description: XD-MAP segments with fewer pixels are dropped.}
+      dilate_px: {type: integer, minimum: 0, maximum: 5, default: 1, description: Dilation of each XD-MAP segment (px).}
+      margin_traffic_light_m: {type: number, minimum: 0, default: 0.05, description: Radius margin of traffic lights for 3D labels (m).}
+      margin_pole_m: {type: number, minimum: 0, default: 0.07, description: Radius margin of poles for 3D labels (m).}
+      sign_depth_m: {type: number, exclusiveMinimum: 0, default: 0.10, description: Signs are extruded to boxes this deep for 3D labels (m).}
+      baseline_depth_percentile: {type: number, minimum: 0, maximum: 100, default: 30, description: "XD-B1: the depth of a mask, a percentile of its LiDAR depths."}
+      b1_depth_margin_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "XD-B1: points within this range of the lifted mask take its label (m)."}
+      panoptic_min_points: {type: integer, minimum: 1, default: 1, description: Segments with fewer pixels are left out of PQ (semantic-kitti-api uses 30 at 64 beams).}
   training:
     type: object
     additionalProperties: false

@@ -1,0 +1,81 @@
+# Stage 4: pseudo labels for every variant of the experiment matrix (DESIGN sections 5 and 7)
+# and their quality against the truth.
+
+
+rule render_labels:
+    input:
+        drive="results/drives/{seq}",
+        map="results/{seq}/map.parquet",
+        detections="results/{seq}/detections.parquet",
+        poses="results/{seq}/poses.parquet",
+        split="results/split.parquet",
+    output:
+        "results/labels/{variant}/{seq}/labels.npz",
+    log:
+        "results/logs/render_labels/{variant}/{seq}.log",
+    benchmark:
+        "results/benchmarks/render_labels/{variant}/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=120,
+    params:
+        labels=config["labels"],
+    script:
+        "../scripts/render_labels.py"
+
+
+rule label_quality:
+    input:
+        drive="results/drives/{seq}",
+        labels="results/labels/{variant}/{seq}/labels.npz",
+        poses="results/{seq}/poses.parquet",
+    output:
+        "results/labels/{variant}/{seq}/quality.json",
+    log:
+        "results/logs/label_quality/{variant}/{seq}.log",
+    benchmark:
+        "results/benchmarks/label_quality/{variant}/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=120,
+    params:
+        panoptic_min_points=config["labels"]["panoptic_min_points"],
+    script:
+        "../scripts/label_quality.py"
+
+
+rule label_table:
+    input:
+        quality=expand(
+            "results/labels/{variant}/{seq}/quality.json",
+            variant=config["labels"]["variants"],
+            seq=config["sequences"],
+        ),
+    output:
+        csv=report(
+            "results/tables/label_quality.csv",
+            caption="../report/label_quality.rst",
+            category="Labels",
+        ),
+        md="results/tables/label_quality.md",
+    log:
+        "results/logs/label_table.log",
+    benchmark:
+        "results/benchmarks/label_table.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        variants=config["labels"]["variants"],
+        sequences=list(config["sequences"]),
+    script:
+        "../scripts/label_table.py"
