@@ -38,14 +38,16 @@ def run(tmp_path_factory):
 
 def test_outputs_are_exactly_the_expected_ones(run):
     assert sorted(p.name for p in (run / "results").iterdir()) == sorted(
-        ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split.parquet", "tables"])
+        ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split.parquet", "tables",
+         "labels", "exports"])
     for seq in ("ci_a", "ci_b"):
         assert sorted(p.name for p in (run / "results" / seq).iterdir()) == sorted(
             ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json", "map.parquet",
              "map_rejected.parquet", "map.ply", "map_quality_counts.parquet", "map_quality_errors.parquet",
              "reprojection.parquet"])
     assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == sorted(
-        [f"{name}.{ext}" for name in ("pose_quality", "map_quality", "reprojection") for ext in ("csv", "md")]
+        [f"{name}.{ext}" for name in ("pose_quality", "map_quality", "reprojection", "label_quality")
+         for ext in ("csv", "md")]
         + ["table1.csv", "table1.md", "table1.tex"])
     assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == [
         "city_tiny.png", "reprojection_ci_a.png", "reprojection_ci_b.png", "split.png"]
@@ -170,6 +172,44 @@ def test_map_elements_table1_and_reprojection(run):
     scores = pd.concat([pd.read_parquet(run / "results" / s / "reprojection.parquet") for s in ("ci_a", "ci_b")])
     assert reprojection.iloc[-1]["instances"] == len(scores) > 0
     assert reprojection.iloc[-1]["iou_map"] == pytest.approx(scores["iou_map"].mean())
+
+
+def test_labels_of_every_variant_and_their_quality(run):
+    import pandas as pd
+
+    from xdmap.render.sequence import frames_to_render
+    from xdmap.variants import Variant
+
+    config = load_config(REPO / "config" / "ci.yaml")
+    variants = config["labels"]["variants"]
+    assert sorted(p.name for p in (run / "results" / "labels").iterdir()) == sorted(variants)
+    split = pd.read_parquet(run / "results" / "split.parquet")
+    for name in ("xdmap_r50_f10_mc", "b2_r50_f10_mc", "xdmap_r50_f2_mc"):
+        raw = RawDrive.open(run / "results" / "drives" / "ci_b")
+        with np.load(run / "results" / "labels" / name / "ci_b" / "labels.npz") as data:
+            frames, semantic, offsets = data["frames"], data["semantic"], data["point_offsets"]
+            point_semantic = data["point_semantic"]
+        assert frames.tolist() == frames_to_render(split, "ci_b", Variant.parse(name), 10.0)
+        assert semantic.shape == (len(frames), 16, 256) and set(np.unique(semantic)) <= {0, 1, 2, 3, 255}
+        assert offsets[-1] == len(point_semantic) == sum(len(raw.scan(int(f))) for f in frames)
+        if name.startswith("b2"):
+            assert (semantic[:, :, :40] == 255).all()  # the rear: outside the camera's view
+        else:
+            assert not (semantic == 255).any()  # XD-MAP labels all around
+    export = run / "results" / "exports" / "xdmap_r50_f10_mc" / "ci_b"
+    assert sorted(p.name for p in export.iterdir()) == ["coco_panoptic", "semantickitti"]
+    with np.load(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_b" / "labels.npz") as data:
+        frames, offsets, point_semantic = data["frames"], data["point_offsets"], data["point_semantic"]
+    labels_sk = sorted((export / "semantickitti" / "labels").iterdir())
+    assert [p.stem for p in labels_sk] == [f"{f:06d}" for f in frames]
+    first = np.fromfile(labels_sk[0], dtype=np.uint32)
+    assert np.array_equal(first & 0xFFFF, point_semantic[offsets[0]:offsets[1]])
+    table = pd.read_csv(run / "results" / "tables" / "label_quality.csv")
+    assert set(table["variant"]) == set(variants) and set(table["sequence"]) == {"ci_a", "ci_b", "all"}
+    pooled = table[table["sequence"] == "all"].set_index("variant")
+    assert pooled.loc["xdmap_r50_f10_mc", "miou3d"] > pooled.loc["xdmap_r50_f10_nomc", "miou3d"]
+    assert pooled.loc["xdmap_r50_f10_mc", "miou2d"] > pooled.loc["b2_r50_f10_mc", "miou2d"]
+    assert pooled.loc["xdmap_r50_f10_mc", "miou3d"] > pooled.loc["b1_r50_f10_mc", "miou3d"]
 
 
 def test_rerun_has_nothing_to_do(run):

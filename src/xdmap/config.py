@@ -91,6 +91,10 @@ def _check_references(config: dict, source: str) -> None:
     if detector["kind"] == "imported" and None in (detector["imported"]["json"], detector["imported"]["png_dir"]):
         raise ConfigError(f"{source}: detector.imported.json and png_dir: expected paths with {{seq}} "
                           "(detector.kind is imported)")
+    missing = [v for v in config["labels"]["export"] if v not in config["labels"]["variants"]]
+    if missing:
+        raise ConfigError(f"{source}: labels.export: {', '.join(missing)} not in labels.variants "
+                          "(expected variants that are rendered)")
     lidar = config["sensors"]["lidar"]
     if lidar["elevations_deg"] is None and lidar["fov_up_deg"] <= lidar["fov_down_deg"]:
         raise ConfigError(f"{source}: sensors.lidar.fov_up_deg: expected > fov_down_deg ({lidar['fov_down_deg']})")

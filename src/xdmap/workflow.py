@@ -13,4 +13,5 @@ def final_targets_for(config: dict) -> list[str]:
     targets += [f"results/figures/reprojection_{seq}.png" for seq in config["sequences"]]
     targets += ["results/tables/map_quality.csv", "results/tables/table1.csv", "results/tables/reprojection.csv"]
     targets += ["results/tables/label_quality.csv"]
+    targets += [f"results/exports/{v}/{seq}" for v in config["labels"]["export"] for seq in config["sequences"]]
     return targets

@@ -79,3 +79,23 @@ rule label_table:
         sequences=list(config["sequences"]),
     script:
         "../scripts/label_table.py"
+
+
+rule export_labels:
+    input:
+        drive="results/drives/{seq}",
+        labels="results/labels/{variant}/{seq}/labels.npz",
+    output:
+        directory("results/exports/{variant}/{seq}"),
+    log:
+        "results/logs/export_labels/{variant}/{seq}.log",
+    benchmark:
+        "results/benchmarks/export_labels/{variant}/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../scripts/export_labels.py"

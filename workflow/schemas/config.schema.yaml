@@ -370,6 +370,11 @@ $defs:
         description: "Variants to render, {xdmap|b1|b2}_r<range m>_f<rate Hz, p for a point>_{mc|nomc}; default: the paper's matrix (12)."
         items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
         default: [b1_r50_f10_nomc, b1_r50_f10_mc, b2_r50_f10_nomc, b2_r50_f10_mc, xdmap_r50_f10_nomc, xdmap_r50_f10_mc, xdmap_r30_f10_nomc, xdmap_r30_f10_mc, xdmap_r70_f10_nomc, xdmap_r70_f10_mc, xdmap_r50_f0p5_mc, xdmap_r50_f2_mc]
+      export:
+        type: array
+        description: Variants exported as SemanticKITTI (.bin + .label + yaml) and COCO panoptic (PNG + JSON) to results/exports/{variant}/{seq}/.
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [xdmap_r50_f10_mc]
       min_pixels: {type: integer, minimum: 1, default: 2, description: XD-MAP segments with fewer pixels are dropped.}
       dilate_px: {type: integer, minimum: 0, maximum: 5, default: 1, description: Dilation of each XD-MAP segment (px).}
       margin_traffic_light_m: {type: number, minimum: 0, default: 0.05, description: Radius margin of traffic lights for 3D labels (m).}

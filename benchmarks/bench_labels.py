@@ -1,0 +1,69 @@
+"""Label generation speed on one core at the paper's resolution (128 x 1812 LiDAR): 2D + 3D
+XD-MAP labels per frame for the true elements of the default city within 50 m (as a map), and
+the z-buffer projection against a RangeNet++-style argsort projection, in the same run.
+Goal: >= 50 frames/s."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from xdmap import labels, seeding
+from xdmap.config import load_config
+from xdmap.geometry import se3
+from xdmap.mapping.quality import truth_elements
+from xdmap.render.range_image import project_points, project_points_argsort
+from xdmap.render.xdmap_labels import LabelParams, render_xdmap
+from xdmap.sim import sensors
+from xdmap.sim.drive import Rig, city_from_config
+from xdmap.sim.scene import MovingCars, Scene
+from xdmap.sim.trajectory import drive
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _map_from_truth(objects: pd.DataFrame) -> pd.DataFrame:
+    t = truth_elements(objects)
+    return pd.DataFrame({"element": t["truth_instance"], "class": t["label"],
+                         "shape": np.where(t["shape"] == "cylinder", "cylinder", t["shape"]),
+                         "x": t["x"], "y": t["y"], "z": t["z"], "radius": t["radius"], "height": t["height"],
+                         "width": t["width"], "yaw": t["yaw"], "tilt_x": 0.0, "tilt_y": 0.0})
+
+
+def _best(fn, repeats=5):
+    fn()
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    default = load_config(REPO / "config" / "config.yaml")
+    paper = load_config(REPO / "config" / "paper.yaml")
+    city = city_from_config("town", default)
+    spec = default["sequences"]["seq1"]
+    trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
+    scene = Scene(city, MovingCars.from_city(city, set(trajectory.edges))[0])
+    table = _map_from_truth(city.objects)
+    for name, cfg in (("paper", paper), ("default", default)):
+        rig = Rig.from_config(cfg["sensors"])
+        t = 20.0
+        scan, _ = sensors.lidar_scan(scene, rig.lidar, rig.T_vehicle_lidar, trajectory, t, rig.lidar_noise,
+                                     seeding.rng(0, "bench-labels"), 1)
+        T_wl = trajectory.poses(np.array([t]))[0] @ rig.T_vehicle_lidar
+        near = np.hypot(table["x"] - T_wl[0, 3], table["y"] - T_wl[1, 3]) <= 50
+        xyz = scan.xyz.astype(np.float64)
+        t_labels = _best(lambda: render_xdmap(xyz, T_wl, table, rig.lidar, LabelParams()))
+        t_zbuf = _best(lambda: project_points(xyz, rig.lidar))
+        t_argsort = _best(lambda: project_points_argsort(xyz, rig.lidar))
+        out = render_xdmap(xyz, T_wl, table, rig.lidar, LabelParams())
+        print(f"labels {name} {rig.lidar.rows}x{rig.lidar.columns}, {len(xyz) / 1e3:.0f}k points, {int(near.sum())} "
+              f"elements within 50 m: {1 / t_labels:.1f} frames/s ({1e3 * t_labels:.0f} ms, 2D + 3D; "
+              f"{int((out.point_semantic != labels.BACKGROUND).sum())} points labelled); projection z-buffer "
+              f"{1e3 * t_zbuf:.1f} ms vs argsort {1e3 * t_argsort:.1f} ms")
