@@ -50,7 +50,8 @@ def test_outputs_are_exactly_the_expected_ones(run):
          for ext in ("csv", "md")]
         + ["table1.csv", "table1.md", "table1.tex"])
     assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == [
-        "city_tiny.png", "reprojection_ci_a.png", "reprojection_ci_b.png", "split.png"]
+        "city_tiny.png", "instance_size_vs_distance.png", "label_overlays.png", "reprojection_ci_a.png",
+        "reprojection_ci_b.png", "split.png"]
     assert sorted(p.name for p in (run / "results" / "drives").iterdir()) == ["ci_a", "ci_b"]
     assert not list((run / "results").rglob("*.tmp*")), "temporary files left behind"
 

@@ -121,3 +121,52 @@ def reprojection(drive, table: pd.DataFrame, detections: pd.DataFrame, track, sc
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
+
+
+def _colourise(semantic: np.ndarray) -> np.ndarray:
+    rgb = np.zeros(semantic.shape + (3,), np.float32)
+    for c, (_, colour) in labels.CLASSES.items():
+        rgb[semantic == c] = np.array(colour) / 255.0
+    return rgb
+
+
+def label_overlays(range_image: np.ndarray, rendered: dict[str, np.ndarray], frame: int, path: str | Path) -> None:
+    """Range-image labels of one frame (the paper's Fig. 4): the range image, then each variant's
+    semantic labels over it (grey: ignore, outside a baseline's camera view)."""
+    fig, axes = plt.subplots(len(rendered) + 1, 1, figsize=(14, 1.2 * (len(rendered) + 1) + 0.6), dpi=110)
+    axes = np.atleast_1d(axes)
+    shown = np.where(range_image > 0, np.clip(range_image / 50.0, 0, 1), 1.0)
+    axes[0].imshow(shown, cmap="viridis_r", aspect="auto", interpolation="nearest")
+    axes[0].set_title(f"frame {frame}: range (yellow near, purple far or no return)", fontsize=9)
+    for ax, (name, semantic) in zip(axes[1:], rendered.items()):
+        base = np.repeat(0.25 + 0.5 * (range_image > 0)[..., None], 3, axis=2).astype(np.float32)
+        colour = _colourise(semantic)
+        labelled = (semantic != labels.BACKGROUND)[..., None]
+        ax.imshow(np.where(labelled, colour, base), aspect="auto", interpolation="nearest")
+        ax.set_title(name, fontsize=9)
+    for ax in axes:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def size_vs_distance(sizes: pd.DataFrame, path: str | Path, bin_m: float = 10.0) -> None:
+    """Boxplots of instance height and width in the range image (px) against distance (the
+    paper's Fig. 8); sizes has columns distance_m, height_px, width_px."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4), dpi=110)
+    bins = np.arange(0.0, max(float(sizes["distance_m"].max()) if len(sizes) else bin_m, bin_m) + bin_m, bin_m)
+    groups = pd.cut(sizes["distance_m"], bins) if len(sizes) else pd.Series([], dtype="category")
+    for ax, column in zip(axes, ("height_px", "width_px")):
+        data = [sizes.loc[groups == g, column].to_numpy() for g in groups.cat.categories] if len(sizes) else []
+        ax.boxplot(data if data else [[]], showfliers=False)
+        ax.set_xticks(range(1, len(bins)), [f"{int(b)}-{int(b + bin_m)}" for b in bins[:-1]], rotation=45, fontsize=7)
+        ax.set_xlabel("distance (m)")
+        ax.set_ylabel(column.replace("_px", " (px)"))
+    fig.suptitle("XD-MAP instances in the range image: size against distance")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)

@@ -11,6 +11,15 @@ wildcard_constraints:
     variant="|".join(config["labels"]["variants"]),
 
 
+# the label figures: the first sequence, XD-MAP first, then the baselines that are rendered
+FIGURE_SEQUENCE = list(config["sequences"])[0]
+FIGURE_VARIANTS = [
+    v
+    for v in ("xdmap_r50_f10_mc", "b1_r50_f10_mc", "b2_r50_f10_mc")
+    if v in config["labels"]["variants"]
+]
+
+
 def final_targets():
     return final_targets_for(config)
 

@@ -99,3 +99,37 @@ rule export_labels:
         runtime=30,
     script:
         "../scripts/export_labels.py"
+
+
+rule label_figures:
+    input:
+        drive=f"results/drives/{FIGURE_SEQUENCE}",
+        poses=f"results/{FIGURE_SEQUENCE}/poses.parquet",
+        labels=[
+            f"results/labels/{v}/{FIGURE_SEQUENCE}/labels.npz" for v in FIGURE_VARIANTS
+        ],
+    output:
+        overlay=report(
+            "results/figures/label_overlays.png",
+            caption="../report/label_overlays.rst",
+            category="Labels",
+        ),
+        sizes=report(
+            "results/figures/instance_size_vs_distance.png",
+            caption="../report/instance_sizes.rst",
+            category="Labels",
+        ),
+    log:
+        "results/logs/label_figures.log",
+    benchmark:
+        "results/benchmarks/label_figures.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        variants=FIGURE_VARIANTS,
+    script:
+        "../scripts/label_figures.py"

@@ -182,3 +182,26 @@ def quality_from_json(records: list[dict]) -> dict:
             getattr(pq, k)[c] = sum(r["pq"][k][str(c)] for r in records)
     q["pq"] = pq
     return q
+
+
+def instance_sizes(rendered: dict[str, np.ndarray], ranges: list[np.ndarray]) -> pd.DataFrame:
+    """Per (frame, instance) of a rendering: its height and width in the range image (px) and its
+    distance (median range of its pixels that hold a return, m); ranges: the frames' range images."""
+    rows = []
+    for k, frame in enumerate(rendered["frames"].astype(int)):
+        inst, rng = rendered["instance"][k], ranges[k]
+        for ident in np.unique(inst[inst > 0]):
+            rr, cc = np.nonzero(inst == ident)
+            hit = rng[rr, cc]
+            if not (hit > 0).any():
+                continue
+            width = len(np.unique(cc))  # columns, seam-safe
+            rows.append({"frame": frame, "instance": int(ident), "distance_m": float(np.median(hit[hit > 0])),
+                         "height_px": int(np.ptp(rr) + 1), "width_px": int(width)})
+    return pd.DataFrame(rows, columns=["frame", "instance", "distance_m", "height_px", "width_px"])
+
+
+def range_images(drive: RawDrive, frames: np.ndarray, track: PoseTrack, mc: bool) -> list[np.ndarray]:
+    t_of = dict(zip(drive.frames["frame"].astype(int), drive.frames["t"].astype(float)))
+    return [project_points(_scan_in_reference(drive, int(f), t_of[int(f)], track, mc), drive.meta.lidar).range
+            for f in frames]
