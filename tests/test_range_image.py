@@ -69,3 +69,14 @@ def test_image_coords_agree_with_the_pixel_of_a_point(az_deg, el_deg, r):
     assert abs(x[0] - col[0]) <= 0.5 + 1e-9
     if valid[0]:
         assert abs(y[0] - row[0]) <= 0.5 + 1e-6
+
+
+def test_network_inputs_hold_the_winning_point():
+    from xdmap.render.range_image import network_inputs
+
+    xyz = np.array([[10.0, 0.0, 0.0], [5.0, 0.0, 0.0], [0.0, 8.0, 1.0]])
+    channels, valid = network_inputs(xyz, np.array([0.1, 0.7, 0.3]), LIDAR)
+    assert valid.sum() == 2 and channels.shape == (5, 16, 360)
+    r, c = np.nonzero(valid & (channels[0] < 6))
+    assert channels[:, r[0], c[0]].tolist() == pytest.approx([5.0, 5.0, 0.0, 0.0, 0.7])
+    assert (channels[:, ~valid] == 0).all()

@@ -39,7 +39,7 @@ def run(tmp_path_factory):
 def test_outputs_are_exactly_the_expected_ones(run):
     assert sorted(p.name for p in (run / "results").iterdir()) == sorted(
         ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split.parquet", "tables",
-         "labels", "exports"])
+         "labels", "exports", "inputs"])
     for seq in ("ci_a", "ci_b"):
         assert sorted(p.name for p in (run / "results" / seq).iterdir()) == sorted(
             ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json", "map.parquet",
@@ -205,6 +205,10 @@ def test_labels_of_every_variant_and_their_quality(run):
     assert [p.stem for p in labels_sk] == [f"{f:06d}" for f in frames]
     first = np.fromfile(labels_sk[0], dtype=np.uint32)
     assert np.array_equal(first & 0xFFFF, point_semantic[offsets[0]:offsets[1]])
+    for mc in ("mc", "nomc"):
+        with np.load(run / "results" / "inputs" / mc / "ci_b" / "inputs.npz") as data:
+            assert data["channels"].shape == (len(data["frames"]), 5, 16, 256)
+            assert data["valid"].any() and (data["channels"][:, 0][data["valid"]] > 0).all()
     table = pd.read_csv(run / "results" / "tables" / "label_quality.csv")
     assert set(table["variant"]) == set(variants) and set(table["sequence"]) == {"ci_a", "ci_b", "all"}
     pooled = table[table["sequence"] == "all"].set_index("variant")

@@ -14,6 +14,7 @@ def final_targets_for(config: dict) -> list[str]:
     targets += ["results/tables/map_quality.csv", "results/tables/table1.csv", "results/tables/reprojection.csv"]
     targets += ["results/tables/label_quality.csv"]
     targets += [f"results/exports/{v}/{seq}" for v in config["labels"]["export"] for seq in config["sequences"]]
+    targets += [f"results/inputs/{mc}/{seq}/inputs.npz" for mc in ("mc", "nomc") for seq in config["sequences"]]
     if "xdmap_r50_f10_mc" in config["labels"]["variants"]:
         targets += ["results/figures/label_overlays.png", "results/figures/instance_size_vs_distance.png"]
     return targets

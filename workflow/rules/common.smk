@@ -9,6 +9,7 @@ wildcard_constraints:
     seq="|".join(config["sequences"]),
     city="|".join(config["cities"]),
     variant="|".join(config["labels"]["variants"]),
+    mc="mc|nomc",
 
 
 # the label figures: the first sequence, XD-MAP first, then the baselines that are rendered

@@ -133,3 +133,24 @@ rule label_figures:
         variants=FIGURE_VARIANTS,
     script:
         "../scripts/label_figures.py"
+
+
+rule network_inputs:
+    input:
+        drive="results/drives/{seq}",
+        poses="results/{seq}/poses.parquet",
+        split="results/split.parquet",
+    output:
+        "results/inputs/{mc}/{seq}/inputs.npz",
+    log:
+        "results/logs/network_inputs/{mc}/{seq}.log",
+    benchmark:
+        "results/benchmarks/network_inputs/{mc}/{seq}.tsv"
+    conda:
+        "../../envs/xdmap.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/network_inputs.py"

@@ -107,3 +107,19 @@ def fill_polygon(mask: np.ndarray, x: np.ndarray, y: np.ndarray, value: int = 1)
             continue
         pts = np.rint(np.stack([np.clip(xs, -4 * W, 5 * W), np.clip(y, -1e4, 1e4)], axis=1) * scale).astype(np.int32)
         cv2.fillPoly(mask, [pts.reshape(-1, 1, 2)], value, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+
+
+INPUT_CHANNELS = ("range", "x", "y", "z", "intensity")
+
+
+def network_inputs(xyz: np.ndarray, intensity: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray, np.ndarray]:
+    """Range-image input of a LiDAR network: [5,H,W] float32 channels (range m, x, y, z m in the
+    LiDAR frame, intensity), 0 where no return, and the [H,W] bool validity mask."""
+    proj = project_points(xyz, lidar)
+    valid = proj.valid
+    channels = np.zeros((len(INPUT_CHANNELS),) + lidar.shape, np.float32)
+    winner = proj.index[valid]
+    channels[0][valid] = proj.range[valid]
+    channels[1:4, valid] = np.asarray(xyz, np.float32)[winner].T
+    channels[4][valid] = np.asarray(intensity, np.float32)[winner]
+    return channels, valid

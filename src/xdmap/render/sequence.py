@@ -205,3 +205,21 @@ def range_images(drive: RawDrive, frames: np.ndarray, track: PoseTrack, mc: bool
     t_of = dict(zip(drive.frames["frame"].astype(int), drive.frames["t"].astype(float)))
     return [project_points(_scan_in_reference(drive, int(f), t_of[int(f)], track, mc), drive.meta.lidar).range
             for f in frames]
+
+
+def sequence_inputs(drive: RawDrive, frames: list[int], track: PoseTrack, mc: bool) -> dict[str, np.ndarray]:
+    """Network inputs of the given frames: channels [F,5,H,W] float16 (range, x, y, z, intensity;
+    see range_image.network_inputs), valid [F,H,W] bool; deskewed (mc) or as measured."""
+    from xdmap.render.range_image import network_inputs
+
+    t_of = dict(zip(drive.frames["frame"].astype(int), drive.frames["t"].astype(float)))
+    H, W = drive.meta.lidar.shape
+    chans, valid = [], []
+    for frame in frames:
+        xyz = _scan_in_reference(drive, frame, t_of[frame], track, mc)
+        c, v = network_inputs(xyz, drive.scan(frame).intensity, drive.meta.lidar)
+        chans.append(c.astype(np.float16))
+        valid.append(v)
+    return {"frames": np.array(frames, np.int64),
+            "channels": np.stack(chans) if chans else np.zeros((0, 5, H, W), np.float16),
+            "valid": np.stack(valid) if valid else np.zeros((0, H, W), bool)}
