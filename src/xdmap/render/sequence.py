@@ -110,11 +110,13 @@ def label_quality(drive: RawDrive, variant: Variant, rendered: dict[str, np.ndar
                   panoptic_min_points: int = 1) -> dict:
     """Confusion matrices and panoptic counts of a variant's labels against the truth, over the
     rendered frames: 2D over pixels that hold a return (all around, and inside the camera view
-    only), 2D without the dilation (XD-MAP), panoptic 2D, and 3D over points."""
+    only), 2D without the dilation (XD-MAP), panoptic 2D, and 3D over points; and 2D and 3D
+    within the variant's range tau of the sensor (XD-MAP labels nothing farther, by design)."""
     meta = drive.meta
     T_camera_lidar = se3.compose(se3.inverse(meta.T_vehicle_camera), meta.T_vehicle_lidar)
     t_of = dict(zip(drive.frames["frame"].astype(int), drive.frames["t"].astype(float)))
     cm2d, cm2d_fov, cm2d_undilated, cm3d = ConfusionMatrix(), ConfusionMatrix(), ConfusionMatrix(), ConfusionMatrix()
+    cm2d_range, cm3d_range = ConfusionMatrix(), ConfusionMatrix()
     pq = PanopticQuality(min_points=panoptic_min_points)
     off = rendered["point_offsets"]
     for k, frame in enumerate(rendered["frames"].astype(int)):
@@ -132,32 +134,41 @@ def label_quality(drive: RawDrive, variant: Variant, rendered: dict[str, np.ndar
         if variant.method == "xdmap":
             cm2d_undilated.accumulate(rendered["semantic_undilated"][k][valid], ref_sem)
         pq.accumulate(sem, inst, ref_sem, ref_inst)
-        cm3d.accumulate(rendered["point_semantic"][off[k]:off[k + 1]], truth["semantic"])
+        near = proj.range[valid] <= variant.range_m
+        cm2d_range.accumulate(sem[near], ref_sem[near])
+        point_sem = rendered["point_semantic"][off[k]:off[k + 1]]
+        cm3d.accumulate(point_sem, truth["semantic"])
+        point_near = np.linalg.norm(xyz, axis=1) <= variant.range_m
+        cm3d_range.accumulate(point_sem[point_near], truth["semantic"][point_near])
     return {"cm2d": cm2d, "cm2d_fov": cm2d_fov, "cm2d_undilated": cm2d_undilated if variant.method == "xdmap" else None,
-            "cm3d": cm3d, "pq": pq}
+            "cm3d": cm3d, "cm2d_range": cm2d_range, "cm3d_range": cm3d_range, "pq": pq}
 
 
 def quality_row(variant: str, sequence: str, q: dict) -> dict:
     """One table row: IoU per class, mIoU, pixel recall per class, PQ/SQ/RQ (2D); IoU, mIoU (3D)."""
     row = {"variant": variant, "sequence": sequence}
     for name, cm in (("2d", q["cm2d"]), ("2d_fov", q["cm2d_fov"]), ("2d_undilated", q["cm2d_undilated"]),
-                     ("3d", q["cm3d"])):
+                     ("3d", q["cm3d"]), ("2d_range", q["cm2d_range"]), ("3d_range", q["cm3d_range"])):
         iou = cm.iou() if cm is not None else np.full(4, np.nan)
         for c in labels.OBJECT_CLASSES:
             row[f"iou{name}_{labels.class_name(c)}"] = 100 * iou[c]
         row[f"miou{name}"] = 100 * cm.miou() if cm is not None else np.nan
-    recall = q["cm2d"].recall()
-    for c in labels.OBJECT_CLASSES:
-        row[f"recall2d_{labels.class_name(c)}"] = 100 * recall[c]
+    for name in ("2d", "2d_range"):
+        recall = q[f"cm{name}"].recall()
+        for c in labels.OBJECT_CLASSES:
+            row[f"recall{name}_{labels.class_name(c)}"] = 100 * recall[c]
     for k, v in q["pq"].mean().items():
         row[f"{k}_th"] = 100 * v
     return row
 
 
+CONFUSIONS = ("cm2d", "cm2d_fov", "cm2d_undilated", "cm3d", "cm2d_range", "cm3d_range")
+
+
 def quality_to_json(q: dict) -> dict:
     """The counts behind a quality result, so that sequences can be pooled by summing them."""
     out = {}
-    for name in ("cm2d", "cm2d_fov", "cm2d_undilated", "cm3d"):
+    for name in CONFUSIONS:
         cm = q[name]
         out[name] = None if cm is None else {"counts": cm.counts.tolist(), "missed": cm.missed.tolist()}
     pq = q["pq"]
@@ -169,7 +180,7 @@ def quality_to_json(q: dict) -> dict:
 def quality_from_json(records: list[dict]) -> dict:
     """Sum the counts of several quality_to_json records."""
     q = {}
-    for name in ("cm2d", "cm2d_fov", "cm2d_undilated", "cm3d"):
+    for name in CONFUSIONS:
         parts = [r[name] for r in records if r[name] is not None]
         if not parts:
             q[name] = None
