@@ -197,7 +197,8 @@ def quality_from_json(records: list[dict]) -> dict:
 
 def instance_sizes(rendered: dict[str, np.ndarray], ranges: list[np.ndarray]) -> pd.DataFrame:
     """Per (frame, instance) of a rendering: its height and width in the range image (px) and its
-    distance (median range of its pixels that hold a return, m); ranges: the frames' range images."""
+    distance (20th percentile of the range of its pixels that hold a return, m: the dilated rim
+    also holds background behind the object); ranges: the frames' range images."""
     rows = []
     for k, frame in enumerate(rendered["frames"].astype(int)):
         inst, rng = rendered["instance"][k], ranges[k]
@@ -207,7 +208,7 @@ def instance_sizes(rendered: dict[str, np.ndarray], ranges: list[np.ndarray]) ->
             if not (hit > 0).any():
                 continue
             width = len(np.unique(cc))  # columns, seam-safe
-            rows.append({"frame": frame, "instance": int(ident), "distance_m": float(np.median(hit[hit > 0])),
+            rows.append({"frame": frame, "instance": int(ident), "distance_m": float(np.percentile(hit[hit > 0], 20)),
                          "height_px": int(np.ptp(rr) + 1), "width_px": int(width)})
     return pd.DataFrame(rows, columns=["frame", "instance", "distance_m", "height_px", "width_px"])
 

@@ -109,8 +109,8 @@ def render_xdmap(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataFrame
     centre = table[["x", "y"]].to_numpy()
     distance = np.hypot(centre[:, 0] - origin[0], centre[:, 1] - origin[1])
     near = np.flatnonzero(distance <= params.element_range_m)
+    xyz = np.asarray(xyz, np.float64)
     row_px, col_px, _, valid = lidar.project(xyz)
-    world = se3.apply(T_world_lidar, np.asarray(xyz, np.float64))
     segments = []
     for k in near[np.argsort(-distance[near], kind="stable")]:  # far to near
         row = table.iloc[k]
@@ -125,8 +125,17 @@ def render_xdmap(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataFrame
         semantic[mask] = int(row["class"])
         instance[mask] = int(row["element"])
         segments.append((row, mask))
+    # points grouped by pixel once, so that each segment visits only the points in its pixels
+    pix = np.where(valid, np.maximum(row_px, 0).astype(np.int64) * W + col_px, -1)
+    order = np.argsort(pix, kind="stable")
+    sorted_pix = pix[order]
     for row, mask in segments:  # nearer later: they overwrite
-        hit = valid & mask[np.maximum(row_px, 0), col_px] & in_depth_interval(row, world, params)
+        seg = np.flatnonzero(mask.ravel())
+        lo, hi = np.searchsorted(sorted_pix, seg, "left"), np.searchsorted(sorted_pix, seg, "right")
+        counts = hi - lo
+        starts = np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)
+        candidates = order[starts + np.arange(counts.sum())]  # in the 2D shape; then the depth test
+        hit = candidates[in_depth_interval(row, se3.apply(T_world_lidar, xyz[candidates]), params)]
         point_sem[hit] = int(row["class"])
         point_inst[hit] = int(row["element"])
     return Labels(semantic, instance, point_sem, point_inst)
