@@ -198,7 +198,7 @@ def test_labels_of_every_variant_and_their_quality(run):
         else:
             assert not (semantic == 255).any()  # XD-MAP labels all around
     export = run / "results" / "exports" / "xdmap_r50_f10_mc" / "ci_b"
-    assert sorted(p.name for p in export.iterdir()) == ["coco_panoptic", "semantickitti"]
+    assert sorted(p.name for p in export.iterdir() if not p.name.startswith(".")) == ["coco_panoptic", "semantickitti"]
     with np.load(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_b" / "labels.npz") as data:
         frames, offsets, point_semantic = data["frames"], data["point_offsets"], data["point_semantic"]
     labels_sk = sorted((export / "semantickitti" / "labels").iterdir())
