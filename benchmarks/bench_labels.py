@@ -5,15 +5,14 @@ Goal: >= 50 frames/s."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from benchmarks.timing import best_of
 from xdmap import labels, seeding
 from xdmap.config import load_config
-from xdmap.geometry import se3
 from xdmap.mapping.quality import truth_elements
 from xdmap.render.range_image import project_points, project_points_argsort
 from xdmap.render.xdmap_labels import LabelParams, render_xdmap
@@ -33,16 +32,6 @@ def _map_from_truth(objects: pd.DataFrame) -> pd.DataFrame:
                          "width": t["width"], "yaw": t["yaw"], "tilt_x": 0.0, "tilt_y": 0.0})
 
 
-def _best(fn, repeats=5):
-    fn()
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def main() -> None:
     default = load_config(REPO / "config" / "config.yaml")
     paper = load_config(REPO / "config" / "paper.yaml")
@@ -59,9 +48,9 @@ def main() -> None:
         T_wl = trajectory.poses(np.array([t]))[0] @ rig.T_vehicle_lidar
         near = np.hypot(table["x"] - T_wl[0, 3], table["y"] - T_wl[1, 3]) <= 50
         xyz = scan.xyz.astype(np.float64)
-        t_labels = _best(lambda: render_xdmap(xyz, T_wl, table, rig.lidar, LabelParams()))
-        t_zbuf = _best(lambda: project_points(xyz, rig.lidar))
-        t_argsort = _best(lambda: project_points_argsort(xyz, rig.lidar))
+        t_labels, _ = best_of(lambda: render_xdmap(xyz, T_wl, table, rig.lidar, LabelParams()), 5)
+        t_zbuf, _ = best_of(lambda: project_points(xyz, rig.lidar), 5)
+        t_argsort, _ = best_of(lambda: project_points_argsort(xyz, rig.lidar), 5)
         out = render_xdmap(xyz, T_wl, table, rig.lidar, LabelParams())
         print(f"labels {name} {rig.lidar.rows}x{rig.lidar.columns}, {len(xyz) / 1e3:.0f}k points, {int(near.sum())} "
               f"elements within 50 m: {1 / t_labels:.1f} frames/s ({1e3 * t_labels:.0f} ms, 2D + 3D; "

@@ -3,11 +3,11 @@ on one core (Embree with nthreads=1). Goals: a paper-size scan <= 50 ms, a paper
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.timing import best_of
 from xdmap import seeding
 from xdmap.config import load_config
 from xdmap.sim import sensors
@@ -16,16 +16,6 @@ from xdmap.sim.scene import MovingCars, Scene
 from xdmap.sim.trajectory import drive
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _time(fn, repeats: int) -> tuple[float, object]:
-    fn()  # warm-up
-    best, out = np.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def main() -> None:
@@ -42,9 +32,9 @@ def main() -> None:
         rig = Rig.from_config(cfg["sensors"])
         rng = seeding.rng(0, "bench")
         rays = rig.camera.pixel_rays()
-        scan_s, scan = _time(lambda: [sensors.lidar_scan(scene, rig.lidar, rig.T_vehicle_lidar, trajectory, t,
+        scan_s, scan = best_of(lambda: [sensors.lidar_scan(scene, rig.lidar, rig.T_vehicle_lidar, trajectory, t,
                                                          rig.lidar_noise, rng, 1) for t in times], 2)
-        image_s, _ = _time(lambda: [sensors.camera_image(scene, rig.camera, rays, rig.T_vehicle_camera, trajectory, t,
+        image_s, _ = best_of(lambda: [sensors.camera_image(scene, rig.camera, rays, rig.T_vehicle_camera, trajectory, t,
                                                          rig.camera_noise_dn, rng, 1) for t in times], 1)
         per_scan, per_image = scan_s / len(times), image_s / len(times)
         h, w = rig.lidar.shape

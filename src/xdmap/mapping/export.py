@@ -40,6 +40,14 @@ def cylinder_axis(row: pd.Series) -> tuple[np.ndarray, np.ndarray]:
     return foot, top
 
 
+def cylinder_surface(row: pd.Series, n: int = 24, rings: int = 6) -> np.ndarray:
+    """[rings * n, 3] points on a cylinder row's surface: ``rings`` circles from foot to top."""
+    foot, top = cylinder_axis(row)
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    circle = np.stack([np.cos(a), np.sin(a), np.zeros(n)], axis=1) * row["radius"]
+    return np.vstack([foot + s * (top - foot) + circle for s in np.linspace(0, 1, rings)])
+
+
 def map_mesh(table: pd.DataFrame) -> o3d.geometry.TriangleMesh:
     mesh = o3d.geometry.TriangleMesh()
     for _, row in table.iterrows():

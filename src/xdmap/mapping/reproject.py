@@ -20,7 +20,7 @@ from xdmap.detect.base import mask_of
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
-from xdmap.mapping.export import cylinder_axis, plate_corners
+from xdmap.mapping.export import cylinder_surface, plate_corners
 from xdmap.motion import PoseTrack
 
 
@@ -35,13 +35,6 @@ class ReprojectionParams:
     every: int = 5  # frames scored: every n-th
 
 
-def _cylinder_samples(row: pd.Series, n: int = 16) -> np.ndarray:
-    foot, top = cylinder_axis(row)
-    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    ring = np.stack([np.cos(a), np.sin(a), np.zeros(n)], axis=1) * row["radius"]
-    return np.vstack([foot + ring, top + ring])
-
-
 def render_map(table: pd.DataFrame, camera: PinholeCamera, T_world_camera: np.ndarray,
                max_range_m: float) -> np.ndarray:
     """[H,W] int64 element id per pixel (0: none)."""
@@ -49,7 +42,7 @@ def render_map(table: pd.DataFrame, camera: PinholeCamera, T_world_camera: np.nd
     T_cw = se3.inverse(T_world_camera)
     shapes = []
     for _, row in table.iterrows():
-        world = _cylinder_samples(row) if row["shape"] == "cylinder" else plate_corners(row)
+        world = cylinder_surface(row, n=16, rings=2) if row["shape"] == "cylinder" else plate_corners(row)
         p = se3.apply(T_cw, world)
         if np.any(p[:, 2] < 0.3) or np.linalg.norm(p.mean(0)) > max_range_m:
             continue  # behind, crossing the image plane, or too far

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -138,9 +137,3 @@ class LidarOdometry:
             down = _cloud(points_vehicle, self.params, normals=False)
             self.local_map.append(np.asarray(down.points))
         self.prev_t, self.prev_step = t_ref, motion
-
-
-def run(scans: Iterable[tuple[np.ndarray, np.ndarray, float]], odometry: LidarOdometry) -> list[Step]:
-    """Steps for every consecutive pair of (xyz, t, t_ref) scans, in order."""
-    steps = [odometry.step(xyz, t, t_ref) for xyz, t, t_ref in scans]
-    return [s for s in steps[1:]]

@@ -28,7 +28,7 @@ import pandas as pd
 from xdmap import labels
 from xdmap.geometry import se3
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.mapping.export import cylinder_axis, plate_corners
+from xdmap.mapping.export import cylinder_axis, cylinder_surface, plate_corners
 from xdmap.render.range_image import fill_polygon, image_coords
 
 
@@ -50,16 +50,9 @@ class Labels:
     point_instance: np.ndarray  # [N] uint32
 
 
-def _cylinder_surface(row: pd.Series, n: int = 24, rings: int = 6) -> np.ndarray:
-    foot, top = cylinder_axis(row)
-    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    circle = np.stack([np.cos(a), np.sin(a), np.zeros(n)], axis=1) * row["radius"]
-    return np.vstack([foot + s * (top - foot) + circle for s in np.linspace(0, 1, rings)])
-
-
 def silhouette(row: pd.Series, T_lidar_world: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray, np.ndarray] | None:
     """The element's polygon (x, y) in continuous image coordinates, None if no vertex is inside."""
-    world = _cylinder_surface(row) if row["shape"] == "cylinder" else plate_corners(row)
+    world = cylinder_surface(row) if row["shape"] == "cylinder" else plate_corners(row)
     x, y, _ = image_coords(se3.apply(T_lidar_world, world), lidar)
     if not ((y >= -0.5) & (y <= lidar.rows - 0.5)).any():
         return None
