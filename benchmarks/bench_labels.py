@@ -5,23 +5,17 @@ Goal: >= 50 frames/s."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from benchmarks.timing import best_of
+from benchmarks.common import best_of, seq1_scene
 from xdmap import labels, seeding
-from xdmap.config import load_config
 from xdmap.mapping.quality import truth_elements
 from xdmap.render.range_image import project_points, project_points_argsort
 from xdmap.render.xdmap_labels import LabelParams, render_xdmap
 from xdmap.sim import sensors
-from xdmap.sim.drive import Rig, city_from_config
-from xdmap.sim.scene import MovingCars, Scene
-from xdmap.sim.trajectory import drive
-
-REPO = Path(__file__).resolve().parents[1]
+from xdmap.sim.drive import Rig
 
 
 def _map_from_truth(objects: pd.DataFrame) -> pd.DataFrame:
@@ -33,12 +27,8 @@ def _map_from_truth(objects: pd.DataFrame) -> pd.DataFrame:
 
 
 def main() -> None:
-    default = load_config(REPO / "config" / "config.yaml")
-    paper = load_config(REPO / "config" / "paper.yaml")
-    city = city_from_config("town", default)
-    spec = default["sequences"]["seq1"]
-    trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
-    scene = Scene(city, MovingCars.from_city(city, set(trajectory.edges))[0])
+    s1 = seq1_scene()
+    default, paper, city, trajectory, scene = s1.default, s1.paper, s1.city, s1.trajectory, s1.scene
     table = _map_from_truth(city.objects)
     for name, cfg in (("paper", paper), ("default", default)):
         rig = Rig.from_config(cfg["sensors"])

@@ -11,37 +11,22 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from benchmarks.common import seq1_scene
 from xdmap import seeding
-from xdmap.config import load_config
 from xdmap.geometry import se3
 from xdmap.poses import graph
 from xdmap.poses.estimate import PoseParams
 from xdmap.poses.lidar_odometry import LidarOdometry
 from xdmap.poses.quality import pose_quality
 from xdmap.sim import sensors
-from xdmap.sim.drive import Rig, city_from_config
-from xdmap.sim.scene import MovingCars, Scene
-from xdmap.sim.trajectory import drive
-
-REPO = Path(__file__).resolve().parents[1]
+from xdmap.sim.drive import Rig
 
 
-def _setup():
-    default = load_config(REPO / "config" / "config.yaml")
-    city = city_from_config("town", default)
-    spec = default["sequences"]["seq1"]
-    trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
-    scene = Scene(city, MovingCars.from_city(city, set(trajectory.edges))[0])
-    return default, city, trajectory, scene
-
-
-def odometry(default, trajectory, scene, n_frames: int = 30) -> None:
-    paper = load_config(REPO / "config" / "paper.yaml")
+def odometry(default, paper, trajectory, scene, n_frames: int = 30) -> None:
     for name, cfg in (("default", default), ("paper", paper)):
         rig = Rig.from_config(cfg["sensors"])
         times = 5.0 + np.arange(n_frames) / rig.frame_rate_hz
@@ -82,10 +67,9 @@ def fusion(n_frames: int = 5000) -> None:
               f"ATE {100 * q['ate_trans_rmse_m']:.1f} cm")
 
 
-def detectors(default, city, trajectory, scene) -> None:
+def detectors(default, paper, city, trajectory, scene) -> None:
     from xdmap.detect.simulated import ErrorModel, SimulatedDetector
 
-    paper = load_config(REPO / "config" / "paper.yaml")
     for name, cfg in (("default", default), ("paper", paper)):
         rig = Rig.from_config(cfg["sensors"])
         rays = rig.camera.pixel_rays()
@@ -122,7 +106,7 @@ def _mask2former(rig) -> None:
 
 
 def main() -> None:
-    default, city, trajectory, scene = _setup()
-    odometry(default, trajectory, scene)
+    s1 = seq1_scene()
+    odometry(s1.default, s1.paper, s1.trajectory, s1.scene)
     fusion()
-    detectors(default, city, trajectory, scene)
+    detectors(s1.default, s1.paper, s1.city, s1.trajectory, s1.scene)

@@ -3,28 +3,18 @@ on one core (Embree with nthreads=1). Goals: a paper-size scan <= 50 ms, a paper
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import best_of
+from benchmarks.common import best_of, seq1_scene
 from xdmap import seeding
-from xdmap.config import load_config
 from xdmap.sim import sensors
-from xdmap.sim.drive import Rig, city_from_config
-from xdmap.sim.scene import MovingCars, Scene
-from xdmap.sim.trajectory import drive
-
-REPO = Path(__file__).resolve().parents[1]
+from xdmap.sim.drive import Rig
 
 
 def main() -> None:
-    default = load_config(REPO / "config" / "config.yaml")
-    paper = load_config(REPO / "config" / "paper.yaml")
-    city = city_from_config("town", default)
-    spec = default["sequences"]["seq1"]
-    trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
-    scene = Scene(city, MovingCars.from_city(city, set(trajectory.edges))[0])
+    s1 = seq1_scene()
+    default, paper, trajectory, scene = s1.default, s1.paper, s1.trajectory, s1.scene
     times = np.linspace(2.0, trajectory.duration - 2.0, 5)
     print(f"simulate: city 'town' with {scene.n_triangles} static triangles, {len(scene.moving.ids)} moving cars; "
           f"best of 5 frames along seq1, nthreads=1")

@@ -47,9 +47,11 @@ class RenderParams:
     @staticmethod
     def from_config(section: dict) -> "RenderParams":
         """From the validated ``labels`` config section."""
+        # element_range_m keeps its default here: each variant sets its own tau (render_sequence)
         return RenderParams(
-            LabelParams(50.0, section["min_pixels"], section["dilate_px"], section["margin_traffic_light_m"],
-                        section["margin_pole_m"], section["sign_depth_m"]),
+            LabelParams(min_pixels=section["min_pixels"], dilate_px=section["dilate_px"],
+                        margin_traffic_light_m=section["margin_traffic_light_m"],
+                        margin_pole_m=section["margin_pole_m"], sign_depth_m=section["sign_depth_m"]),
             BaselineParams(section["baseline_depth_percentile"], section["b1_depth_margin_m"]),
             section["panoptic_min_points"])
 
