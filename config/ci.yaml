@@ -22,7 +22,3 @@ split:
     - {name: corner, city: tiny, polygon: [[120, 40], [170, 40], [170, 100], [120, 100]]}
   buffer_m: 20
   eval_every: 5
-
-training:
-  mask2former: {iterations: 20, batch_size: 2, num_queries: 10}
-  cylinder3d: {iterations: 20, batch_size: 1, grid_size: [48, 36, 8]}

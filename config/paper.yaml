@@ -1,8 +1,6 @@
 # Paper scale: the sensors of the XD-MAP paper (128 x 1812 LiDAR at 10 Hz, 4096 x 1536
 # camera) and sequences of its Table 1 lengths (2.9-5.4 km) in one larger city. Meant for a
 # cluster (profiles/slurm); far beyond a 2-core machine.
-# The paper's training hyper-parameters are not in shared/paper; the training section holds
-# paper-scale settings of the two reference implementations (Mask2Former, Cylinder3D).
 profile: paper
 seed: 2026
 
@@ -32,7 +30,3 @@ split:
     - {name: east, city: metro, polygon: [[900, 180], [1140, 180], [1140, 300], [900, 300]]}
   buffer_m: 100
   eval_every: 5
-
-training:
-  mask2former: {iterations: 90000, batch_size: 16, learning_rate: 0.0001, weight_decay: 0.05, num_queries: 100}
-  cylinder3d: {iterations: 60000, batch_size: 2, learning_rate: 0.001, grid_size: [480, 360, 32]}

@@ -23,7 +23,31 @@ def test_defaults_are_filled_in():
     cfg = validate_config(_raw())
     assert cfg["sensors"]["gnss"]["sigma_xy_m"] == 0.3
     assert cfg["cities"]["tiny"]["road"]["lane_width_m"] == 3.5
-    assert cfg["training"]["mask2former"]["learning_rate"] == 0.0001
+    assert cfg["mapping"]["facing"]["post_offset_m"] == 0.03 and cfg["evaluation"]["reprojection_min_pixels"] == 10
+
+
+def test_typed_parameters_default_to_the_schema_defaults():
+    """A library default that drifts from the schema's would make a test (built on the dataclass)
+    and the workflow (built on the config) run different settings."""
+    import dataclasses
+
+    from xdmap.detect.simulated import ErrorModel
+    from xdmap.mapping.associate import AssociationParams
+    from xdmap.mapping.facing import FacingParams
+    from xdmap.mapping.fit import FitParams
+    from xdmap.mapping.observations import GateParams
+    from xdmap.poses.graph import FusionParams
+    from xdmap.poses.lidar_odometry import IcpParams
+    from xdmap.render.xdmap_labels import LabelParams
+
+    cfg = validate_config(_raw())
+    sections = {ErrorModel: cfg["detector"]["simulated"], AssociationParams: cfg["mapping"]["association"],
+                FacingParams: cfg["mapping"]["facing"], FitParams: cfg["mapping"]["fit"],
+                GateParams: cfg["mapping"]["gate"], FusionParams: cfg["poses"]["fusion"],
+                IcpParams: cfg["poses"]["icp"], LabelParams: cfg["labels"]}
+    for cls, section in sections.items():
+        for f in dataclasses.fields(cls):
+            assert f.default == section[f.name], f"{cls.__name__}.{f.name}: {f.default} != schema {section[f.name]}"
 
 
 def test_paper_config_has_the_paper_sensor_sizes():
@@ -69,3 +93,14 @@ def test_unreadable_yaml_names_the_file(tmp_path):
     bad.write_text("seed: [unclosed\n")
     with pytest.raises(ConfigError, match="bad.yaml: not valid YAML"):
         load_config(bad)
+
+
+def test_sorting_the_keys_keeps_the_config_and_orders_every_mapping():
+    from xdmap.workflow import sort_keys
+
+    cfg = validate_config(_raw())
+    before = copy.deepcopy(cfg)
+    assert sort_keys(cfg) is cfg and cfg == before
+    assert list(cfg) == sorted(cfg) and list(cfg["sensors"]["lidar"]) == sorted(cfg["sensors"]["lidar"])
+    assert [a["name"] for a in cfg["split"]["test_areas"]] == [a["name"] for a in before["split"]["test_areas"]]
+    assert list(cfg["split"]["test_areas"][0]) == sorted(cfg["split"]["test_areas"][0])

@@ -1,4 +1,8 @@
-"""Configuration: validated against workflow/schemas/config.schema.yaml, defaults filled in.
+"""Configuration: validated against the schema, defaults filled in.
+
+The schema ships inside the package (``xdmap/schemas/config.schema.yaml``, package data), so
+an installed xdmap validates configs outside the checkout; ``workflow/schemas/`` links to it
+for Snakemake readers.
 
 A typo or a wrong type fails at start with a message that names the key path and what was
 expected, e.g. ``config: sensors.lidar.rowz: unknown key (expected one of: columns, ...)``.
@@ -9,13 +13,14 @@ section into typed arguments.
 from __future__ import annotations
 
 import copy
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import jsonschema
 import yaml
 
-SCHEMA_PATH = Path(__file__).resolve().parents[2] / "workflow" / "schemas" / "config.schema.yaml"
+SCHEMA = "schemas/config.schema.yaml"
 
 
 class ConfigError(ValueError):
@@ -50,8 +55,10 @@ def _describe(error: jsonschema.ValidationError) -> str:
     return f"{path}: {error.message}{hint}"
 
 
-def load_schema(path: Path = SCHEMA_PATH) -> dict:
-    return yaml.safe_load(Path(path).read_text())
+def load_schema(path: str | Path | None = None) -> dict:
+    """The config schema: the package's own (package data), or the file at ``path``."""
+    text = Path(path).read_text() if path is not None else resources.files("xdmap").joinpath(SCHEMA).read_text()
+    return yaml.safe_load(text)
 
 
 def validate_config(config: dict[str, Any], schema: dict | None = None, source: str = "config") -> dict[str, Any]:

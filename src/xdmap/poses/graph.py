@@ -43,7 +43,7 @@ class FusionParams:
     gnss_huber_k: float = 1.345  # in units of the stated sigma
     gnss_bias_sigma_m: float = 0.5  # stationary 1-sigma of the receiver's bias per axis; 0: no bias states
     gnss_bias_tau_s: float = 60.0  # its correlation time
-    level_sigma_deg: float = 2.0
+    level_sigma_deg: float = 0.2
     gnss_max_offset_s: float = 0.5  # a fix farther than this from every frame is not used
     max_iterations: int = 100
 

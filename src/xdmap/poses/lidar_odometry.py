@@ -31,13 +31,13 @@ LIDAR, WHEEL, CONSTANT_VELOCITY = "lidar", "wheel", "constant_velocity"
 
 @dataclass(frozen=True)
 class IcpParams:
-    voxel_m: float = 0.4
+    voxel_m: float = 0.25
     max_correspondence_m: float = 1.0
     normal_radius_m: float = 1.2
     max_iterations: int = 30
     robust_kernel_m: float = 0.2
     deskew_iterations: int = 2
-    local_map_scans: int = 5
+    local_map_scans: int = 10
     min_points: int = 200
     min_fitness: float = 0.5
 

@@ -1,0 +1,399 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: XD-MAP workflow configuration
+description: >
+  The science of a run: the synthetic cities, the sequences driven through them, the
+  sensors, the split, the map, the labels and their evaluation. Executors and resources
+  belong in a profile (profiles/), not here. Every section rejects unknown keys.
+type: object
+additionalProperties: false
+required: [seed, cities, sequences, sensors, split]
+properties:
+  profile:
+    type: string
+    description: Name of this configuration (default, ci, paper); recorded with the results.
+    default: default
+    pattern: "^[a-z][a-z0-9_]*$"
+  seed:
+    type: integer
+    description: Master seed; every random stream (city, drive, sensor noise) is derived from it.
+    minimum: 0
+    default: 0
+  cities:
+    type: object
+    description: Synthetic cities by id; each is one shared metric world frame.
+    minProperties: 1
+    propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
+    additionalProperties: {$ref: "#/$defs/city"}
+  sequences:
+    type: object
+    description: Sequences by id; each is one drive through a city.
+    minProperties: 1
+    propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
+    additionalProperties: {$ref: "#/$defs/sequence"}
+  sensors: {$ref: "#/$defs/sensors"}
+  split: {$ref: "#/$defs/split"}
+  detector: {$ref: "#/$defs/detector", default: {}}
+  poses: {$ref: "#/$defs/poses", default: {}}
+  mapping: {$ref: "#/$defs/mapping", default: {}}
+  evaluation: {$ref: "#/$defs/evaluation", default: {}}
+  labels: {$ref: "#/$defs/labels", default: {}}
+
+$defs:
+  range2:
+    type: array
+    description: "[min, max] of a uniform draw."
+    items: {type: number, minimum: 0}
+    minItems: 2
+    maxItems: 2
+  xy:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+  xyz:
+    type: array
+    items: {type: number}
+    minItems: 3
+    maxItems: 3
+  city:
+    type: object
+    additionalProperties: false
+    description: A city on a perturbed grid of junctions joined by curved roads.
+    properties:
+      grid:
+        type: object
+        additionalProperties: false
+        description: Junction grid.
+        default: {}
+        properties:
+          nx: {type: integer, minimum: 2, maximum: 50, default: 5, description: Junctions along x.}
+          ny: {type: integer, minimum: 2, maximum: 50, default: 4, description: Junctions along y.}
+          block_m: {type: number, minimum: 40, maximum: 500, default: 110, description: Junction spacing (m).}
+          jitter_m: {type: number, minimum: 0, maximum: 30, default: 6, description: Random offset of each junction (m).}
+          curve_m: {type: number, minimum: 0, maximum: 40, default: 10, description: Largest sideways bulge of a road between junctions (m).}
+      road:
+        type: object
+        additionalProperties: false
+        description: Road cross-section.
+        default: {}
+        properties:
+          lane_width_m: {type: number, minimum: 2.5, maximum: 5, default: 3.5, description: Width of a driving lane (m); one per direction.}
+          parking_lane_m: {type: number, minimum: 0, maximum: 4, default: 2.5, description: Width of the parking strip on each side (m).}
+          sidewalk_m: {type: number, minimum: 1, maximum: 10, default: 4.0, description: Sidewalk width (m); poles, signs and trees stand on it.}
+          curb_height_m: {type: number, minimum: 0, maximum: 0.4, default: 0.12, description: Height of the sidewalk above the road (m).}
+      density_per_km:
+        type: object
+        additionalProperties: false
+        description: Objects per km of road, both sides together.
+        default: {}
+        properties:
+          pole: {type: number, minimum: 0, maximum: 500, default: 60, description: Free-standing poles.}
+          sign: {type: number, minimum: 0, maximum: 500, default: 50, description: Signs on posts (each post is a pole).}
+          tree: {type: number, minimum: 0, maximum: 500, default: 40, description: Trees (trunks look like poles).}
+          bollard: {type: number, minimum: 0, maximum: 500, default: 30, description: Bollards (short posts, not poles).}
+          parked_car: {type: number, minimum: 0, maximum: 200, default: 20, description: Parked cars in the parking strips.}
+      traffic_lights:
+        type: object
+        additionalProperties: false
+        description: Traffic lights at junctions, one per approach.
+        default: {}
+        properties:
+          junction_fraction: {type: number, minimum: 0, maximum: 1, default: 0.7, description: Share of junctions (degree >= 3) with traffic lights.}
+          mast_fraction: {type: number, minimum: 0, maximum: 1, default: 0.4, description: Share of lights hung from a mast arm over the road instead of mounted on a pole.}
+      sign_away_fraction: {type: number, minimum: 0, maximum: 1, default: 0.15, description: Share of signs facing away from the approaching traffic.}
+      buildings:
+        type: object
+        additionalProperties: false
+        description: Facades lining the blocks.
+        default: {}
+        properties:
+          setback_m: {type: number, minimum: 0, maximum: 50, default: 3, description: Gap between the sidewalk and the facades (m).}
+          height_m: {$ref: "#/$defs/range2", default: [6, 20], description: Facade height range (m).}
+      moving_cars: {type: integer, minimum: 0, maximum: 1000, default: 25, description: Cars driving through the city on the opposite lanes.}
+  sequence:
+    type: object
+    additionalProperties: false
+    required: [city, route]
+    description: A drive along the shortest road path through the given junctions.
+    properties:
+      city: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: Id of the city in `cities`.}
+      route:
+        type: array
+        description: Junctions [i, j] (grid indices) to pass in order; consecutive ones are joined by the shortest road path.
+        minItems: 2
+        items:
+          type: array
+          items: {type: integer, minimum: 0}
+          minItems: 2
+          maxItems: 2
+      speed_mps: {type: number, exclusiveMinimum: 0, maximum: 40, default: 10, description: Cruise speed (m/s); slower in turns.}
+  sensors:
+    type: object
+    additionalProperties: false
+    description: The sensor rig shared by all sequences of a run.
+    properties:
+      frame_rate_hz: {type: number, exclusiveMinimum: 0, maximum: 50, default: 10, description: Frame (trigger) rate; the LiDAR sweeps once per frame.}
+      lidar:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: 360 degree rolling-shutter LiDAR; each column is measured at its own time and pose.
+        properties:
+          rows: {type: integer, minimum: 2, maximum: 256, default: 32, description: Beams, evenly spread over the vertical FOV (unless elevations_deg is given).}
+          fov_up_deg: {type: number, minimum: -90, maximum: 90, default: 15, description: Top of the vertical FOV (deg).}
+          fov_down_deg: {type: number, minimum: -90, maximum: 90, default: -25, description: Bottom of the vertical FOV (deg).}
+          elevations_deg:
+            type: [array, "null"]
+            items: {type: number, minimum: -90, maximum: 90}
+            minItems: 2
+            default: null
+            description: Explicit beam elevations (deg), strictly decreasing; overrides rows/fov.
+          columns: {type: integer, minimum: 16, maximum: 8192, default: 1024, description: Firings per turn (horizontal resolution 360/columns deg).}
+          sweep_period_s: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1, description: Duration of one turn (s).}
+          max_range_m: {type: number, exclusiveMinimum: 0, maximum: 500, default: 100, description: Farthest return (m).}
+          min_range_m: {type: number, minimum: 0, maximum: 10, default: 1.5, description: Nearest return (m); closer hits (the own car) are dropped.}
+          range_noise_m: {type: number, minimum: 0, maximum: 1, default: 0.02, description: 1-sigma Gaussian range noise (m).}
+          dropout: {type: number, minimum: 0, maximum: 1, default: 0.02, description: Probability that a return is lost.}
+      camera:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Front pinhole camera, global shutter at the trigger time.
+        properties:
+          width: {type: integer, minimum: 16, maximum: 8192, default: 960, description: Image width (px).}
+          height: {type: integer, minimum: 8, maximum: 8192, default: 360, description: Image height (px).}
+          hfov_deg: {type: number, exclusiveMinimum: 10, exclusiveMaximum: 170, default: 100, description: Horizontal field of view (deg).}
+          noise_dn: {type: number, minimum: 0, maximum: 50, default: 2, description: 1-sigma pixel noise (8-bit digital numbers).}
+      rig:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Mounting in the vehicle frame (x forward, y left, z up; origin on the road below the rear axle).
+        properties:
+          lidar_xyz_m: {$ref: "#/$defs/xyz", default: [1.0, 0.0, 1.9], description: LiDAR centre (m).}
+          camera_xyz_m: {$ref: "#/$defs/xyz", default: [1.7, 0.2, 1.5], description: Camera centre (m); its offset from the LiDAR is the parallax.}
+          camera_pitch_deg: {type: number, minimum: -30, maximum: 30, default: 0, description: Camera pitch, positive looking down (deg).}
+      gnss:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Position fixes with white noise and a slowly wandering bias (first-order Gauss-Markov).
+        properties:
+          rate_hz: {type: number, exclusiveMinimum: 0, maximum: 100, default: 10, description: Fix rate.}
+          sigma_xy_m: {type: number, exclusiveMinimum: 0, maximum: 20, default: 0.3, description: 1-sigma horizontal white noise (m), also the stated sigma.}
+          sigma_z_m: {type: number, exclusiveMinimum: 0, maximum: 20, default: 0.5, description: 1-sigma vertical white noise (m), also the stated sigma.}
+          bias_sigma_m: {type: number, minimum: 0, maximum: 20, default: 0.5, description: Stationary 1-sigma of the bias per axis (m); not part of the stated sigma.}
+          bias_tau_s: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 60, description: Correlation time of the bias (s).}
+      odometry:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Relative motion from wheels and IMU, with scale error and yaw-rate bias (drift).
+        properties:
+          rate_hz: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 100, description: Increment rate.}
+          sigma_trans_m: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.002, description: 1-sigma translation noise per increment (m), stated.}
+          sigma_rot_rad: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.0002, description: 1-sigma yaw noise per increment (rad), stated.}
+          scale_error: {type: number, minimum: -0.2, maximum: 0.2, default: 0.01, description: Relative error of the travelled distance (wheel radius).}
+          yaw_rate_bias_dps: {type: number, minimum: -10, maximum: 10, default: 0.05, description: Gyro bias (deg/s).}
+  split:
+    type: object
+    additionalProperties: false
+    required: [test_areas]
+    description: Geographic split (DESIGN section 6).
+    properties:
+      test_areas:
+        type: array
+        description: Test areas, polygons in the world frame of a city.
+        minItems: 1
+        items:
+          type: object
+          additionalProperties: false
+          required: [name, city, polygon]
+          properties:
+            name: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: Id of the area.}
+            city: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: City whose world frame the polygon is in.}
+            polygon:
+              type: array
+              description: "Vertices [x, y] (m), at least 3."
+              minItems: 3
+              items: {$ref: "#/$defs/xy"}
+      buffer_m: {type: number, minimum: 0, maximum: 10000, default: 100, description: Frames closer than this to a test area (but outside) are buffer, unused.}
+      eval_every: {type: integer, minimum: 1, maximum: 1000, default: 5, description: Evaluate every n-th test frame.}
+  class_map:
+    type: object
+    description: "Detector label name -> our class (pole, traffic_light, traffic_sign); names compare without case, spaces or punctuation."
+    additionalProperties: {type: string, enum: [pole, traffic_light, traffic_sign]}
+  detector:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: The camera instance detector (DESIGN section 4) writing results/{seq}/detections.parquet.
+    properties:
+      kind: {type: string, enum: [simulated, mask2former, imported], default: simulated, description: "Which detector: simulated (synthetic drives; truth ids plus an error model), mask2former (a local transformers checkpoint) or imported (COCO panoptic PNG + JSON)."}
+      simulated:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Error model of the simulated network.
+        properties:
+          miss_rate: {type: number, minimum: 0, maximum: 1, default: 0.03, description: Share of large objects missed.}
+          half_area_px: {type: number, minimum: 0, default: 30, description: "Visible area (px) at which half of the objects are missed; misses grow as objects get small."}
+          border_px: {type: integer, minimum: 0, maximum: 100, default: 3, description: Pixels lost at the image border by objects touching it.}
+          border_miss_rate: {type: number, minimum: 0, maximum: 1, default: 0.3, description: Share of objects touching the border that are missed.}
+          boundary_px: {type: number, minimum: 0, maximum: 20, default: 0.7, description: 1-sigma of the mask boundary noise (px).}
+          confusion_rate: {type: number, minimum: 0, maximum: 1, default: 0.02, description: Share of detections given another of the three classes.}
+          false_positive_rate: {type: number, minimum: 0, maximum: 1, default: 0.05, description: Share of visible look-alikes (tree trunks, bollards) detected as poles.}
+          min_area_px: {type: integer, minimum: 1, default: 4, description: Masks smaller than this after the noise are dropped.}
+      mask2former:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Mask2Former (transformers) from a local checkpoint directory; nothing is downloaded.
+        properties:
+          checkpoint: {type: ["string", "null"], default: null, description: "Directory written by save_pretrained (config.json, weights, preprocessor_config.json)."}
+          device: {type: string, pattern: "^(cpu|cuda(:[0-9]+)?)$", default: cpu, description: "cpu or cuda[:n]."}
+          score_threshold: {type: number, minimum: 0, maximum: 1, default: 0.5, description: Minimum instance score.}
+          mask_threshold: {type: number, minimum: 0, maximum: 1, default: 0.5, description: Mask probability threshold.}
+          class_map: {anyOf: [{$ref: "#/$defs/class_map"}, {type: "null"}], type: ["object", "null"], default: null, description: "Checkpoint label -> our class; null: the Mapillary Vistas names (pole, utility pole, traffic light, traffic sign front/back)."}
+      imported:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Precomputed masks in COCO panoptic format.
+        properties:
+          json: {type: ["string", "null"], default: null, description: "COCO panoptic JSON per sequence; {seq} is replaced by the sequence id."}
+          png_dir: {type: ["string", "null"], default: null, description: "Folder of its PNGs; {seq} is replaced by the sequence id."}
+          class_map: {$ref: "#/$defs/class_map", default: {pole: pole, traffic light: traffic_light, traffic sign: traffic_sign}, description: Category name -> our class.}
+  poses:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Pose estimation (LiDAR odometry + GNSS in a GTSAM graph) writing results/{seq}/poses.parquet.
+    properties:
+      icp:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: LiDAR odometry, point-to-plane ICP (Open3D) against a local map of recent deskewed scans.
+        properties:
+          voxel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.25, description: Voxel size of the downsampled scans (m).}
+          max_correspondence_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.0, description: Largest point-to-map distance of a correspondence (m).}
+          normal_radius_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.2, description: Radius of the normal estimation in the local map (m).}
+          max_iterations: {type: integer, minimum: 1, maximum: 1000, default: 30, description: ICP iterations per registration.}
+          robust_kernel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.2, description: Scale of the Tukey loss (m).}
+          deskew_iterations: {type: integer, minimum: 1, maximum: 10, default: 2, description: Deskew-and-register rounds per scan, each with the refined motion.}
+          local_map_scans: {type: integer, minimum: 1, maximum: 100, default: 10, description: Recent scans in the local map.}
+          min_points: {type: integer, minimum: 3, default: 200, description: Scans with fewer points are not registered; the wheel odometry bridges them.}
+          min_fitness: {type: number, minimum: 0, maximum: 1, default: 0.5, description: ICP inlier fraction below which a registration is rejected (wheel odometry instead).}
+      fusion:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Batch factor graph (GTSAM, Levenberg-Marquardt) of odometry and GNSS.
+        properties:
+          lidar_sigma_trans_m: {type: number, exclusiveMinimum: 0, default: 0.005, description: 1-sigma per axis of a LiDAR odometry step's translation (m).}
+          lidar_sigma_rot_deg: {type: number, exclusiveMinimum: 0, default: 0.01, description: 1-sigma per axis of a LiDAR odometry step's rotation (deg).}
+          fallback_sigma_trans_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: 1-sigma of a step guessed at constant velocity (no scan, no wheel odometry) (m).}
+          fallback_sigma_rot_deg: {type: number, exclusiveMinimum: 0, default: 2.0, description: The same for its rotation (deg).}
+          gnss_huber_k: {type: number, exclusiveMinimum: 0, default: 1.345, description: Huber threshold of the GNSS factors, in stated sigmas.}
+          gnss_bias_sigma_m: {type: number, minimum: 0, default: 0.5, description: "Stationary 1-sigma of the receiver's slowly wandering bias per axis (m), modelled as a Gauss-Markov state; 0: no bias states."}
+          gnss_bias_tau_s: {type: number, exclusiveMinimum: 0, default: 60, description: Correlation time of that bias (s).}
+          level_sigma_deg: {type: number, exclusiveMinimum: 0, default: 0.2, description: "1-sigma of the roll/pitch prior around level (the attitude reference); with positions alone roll about a straight road is unobservable. Raise it for hilly drives."}
+          gnss_max_offset_s: {type: number, exclusiveMinimum: 0, default: 0.5, description: A fix farther than this in time from every frame is not used (s).}
+          max_iterations: {type: integer, minimum: 1, default: 100, description: Levenberg-Marquardt iterations.}
+  mapping:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: The semantic parametric map (results/{seq}/map.parquet), one primitive per object.
+    properties:
+      gate:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "Per detection: the LiDAR points in its mask, background behind it rejected by depth clustering (parallax)."
+        properties:
+          gap_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: A depth jump larger than gap_m + gap_rel * depth splits clusters (m).}
+          gap_rel: {type: number, minimum: 0, default: 0.03, description: Depth-proportional part of that jump.}
+          min_cluster_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: The nearest cluster with at least this share of the largest one is kept.}
+          max_edge_points: {type: integer, minimum: 3, default: 150, description: Outline rays kept per detection (evenly spaced).}
+      association:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Detections of one object across frames, class-consistent, in the world frame.
+        properties:
+          gate_m: {type: number, exclusiveMinimum: 0, default: 0.8, description: A detection joins the nearest element of its class within this distance (m).}
+          merge_m: {type: number, minimum: 0, default: 0.6, description: Elements of one class closer than this are merged (m).}
+          min_observations: {type: integer, minimum: 1, default: 3, description: Elements with fewer detections are rejected (one-off false positives).}
+      fit:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Least squares (soft-L1) over point-to-surface distances and outline rays.
+        properties:
+          point_sigma_m: {type: number, exclusiveMinimum: 0, default: 0.03, description: 1-sigma of a point's distance to the surface (m).}
+          pixel_sigma: {type: number, exclusiveMinimum: 0, default: 0.7, description: 1-sigma of a mask outline (px).}
+          loss_scale: {type: number, exclusiveMinimum: 0, default: 2.0, description: Knee of the soft-L1 loss, in sigmas.}
+          tilt_sigma: {type: number, exclusiveMinimum: 0, default: 0.01, description: Prior 1-sigma of a cylinder's tilt (m per m).}
+          fit_tilt: {type: boolean, default: true, description: Fit a small tilt of the cylinder axis.}
+          max_points: {type: integer, minimum: 10, default: 3000, description: Points per element used (evenly thinned).}
+          max_rays: {type: integer, minimum: 10, default: 3000, description: Outline rays per element used (evenly thinned).}
+          end_sigma_m: {type: number, exclusiveMinimum: 0, default: 2.0, description: "Weak prior of a cylinder's ends at its points' extent (m), for ends no image shows."}
+          trim_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: The refit drops residuals beyond this many robust sigmas.}
+          min_plane_points: {type: integer, minimum: 3, default: 15, description: A plate with this many points takes its facing from their plane.}
+          max_radius_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "Largest cylinder radius (m); points and rays farther from the axis (a mast's arm) are not its own."}
+      min_points: {type: integer, minimum: 3, default: 5, description: Elements with fewer points are rejected (degenerate).}
+      min_views: {type: integer, minimum: 1, default: 2, description: Elements seen in fewer frames are rejected (degenerate).}
+      min_detection_rate: {type: number, minimum: 0, maximum: 1, default: 0.2, description: Elements detected in fewer of the frames that see them are rejected (look-alikes).}
+      facing:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "Which way a sign faces, from its post: the post's LiDAR points below the plate, else a mapped pole behind it, else (counted) the cameras that saw it."
+        properties:
+          post_radius_m: {type: number, minimum: 0, default: 0.5, description: A pole of the map this close to a sign is its post; the sign faces away from it (m).}
+          column_halfwidth_m: {type: number, exclusiveMinimum: 0, default: 0.15, description: "The post column below an unposted sign: half its width across the plate (m)."}
+          column_depth_m: {type: number, exclusiveMinimum: 0, default: 0.3, description: "The post column: how far it reaches either side of the plate's plane (m)."}
+          column_height_m: {type: number, exclusiveMinimum: 0, default: 1.5, description: "The post column: its height below the plate's lower edge (m)."}
+          column_gap_m: {type: number, minimum: 0, default: 0.05, description: "The post column starts this far below the lower edge (m), clear of the plate's own points."}
+          post_offset_m: {type: number, exclusiveMinimum: 0, default: 0.03, description: "A post whose column points lie (median) farther than this in front of the plane, towards the sensor, stands between the sensor and the plate: the sensor sees the back (m)."}
+          min_points: {type: integer, minimum: 1, default: 5, description: Column points needed to decide the facing from the post.}
+          search_m: {type: number, exclusiveMinimum: 0, default: 50, description: "Scans searched for a sign's post: those taken within this distance of it (m); some signs are seen only from across a junction."}
+          max_frames: {type: integer, minimum: 1, default: 20, description: "Scans searched for a sign's post: at most this many, the nearest."}
+  evaluation:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Evaluation against the synthetic truth (only rules that score read truth/).
+    properties:
+      match_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: An element matches a true object of its class within this distance (m).}
+      max_route_m: {type: number, exclusiveMinimum: 0, default: 50, description: Objects and elements farther from the route are not scored (m).}
+      min_detections: {type: integer, minimum: 1, default: 3, description: True objects seen by fewer detections are not scored.}
+      reprojection_every: {type: integer, minimum: 1, default: 5, description: Reprojection IoU is scored on every n-th frame.}
+      reprojection_range_m: {type: number, exclusiveMinimum: 0, default: 60, description: Elements farther than this are not drawn into the camera (m).}
+      reprojection_min_pixels: {type: integer, minimum: 1, default: 10, description: True instances with fewer visible pixels in a frame are not scored for reprojection.}
+  labels:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Pseudo labels (DESIGN section 5) for every variant of the experiment matrix.
+    properties:
+      variants:
+        type: array
+        description: "Variants to render, {xdmap|b1|b2}_r<range m>_f<rate Hz, p for a point>_{mc|nomc}; default: the paper's matrix (12)."
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [b1_r50_f10_nomc, b1_r50_f10_mc, b2_r50_f10_nomc, b2_r50_f10_mc, xdmap_r50_f10_nomc, xdmap_r50_f10_mc, xdmap_r30_f10_nomc, xdmap_r30_f10_mc, xdmap_r70_f10_nomc, xdmap_r70_f10_mc, xdmap_r50_f0p5_mc, xdmap_r50_f2_mc]
+      export:
+        type: array
+        description: Variants exported as SemanticKITTI (.bin + .label + yaml) and COCO panoptic (PNG + JSON) to results/exports/{variant}/{seq}/.
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [xdmap_r50_f10_mc]
+      min_pixels: {type: integer, minimum: 1, default: 2, description: XD-MAP segments with fewer pixels are dropped.}
+      dilate_px: {type: integer, minimum: 0, maximum: 5, default: 1, description: Dilation of each XD-MAP segment (px).}
+      margin_traffic_light_m: {type: number, minimum: 0, default: 0.05, description: Radius margin of traffic lights for 3D labels (m).}
+      margin_pole_m: {type: number, minimum: 0, default: 0.07, description: Radius margin of poles for 3D labels (m).}
+      sign_depth_m: {type: number, exclusiveMinimum: 0, default: 0.10, description: Signs are extruded to boxes this deep for 3D labels (m).}
+      baseline_depth_percentile: {type: number, minimum: 0, maximum: 100, default: 30, description: "XD-B1: the depth of a mask, a percentile of its LiDAR depths."}
+      b1_depth_margin_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "XD-B1: points within this range of the lifted mask take its label (m)."}
+      panoptic_min_points: {type: integer, minimum: 1, default: 1, description: Segments with fewer pixels are left out of PQ (semantic-kitti-api uses 30 at 64 beams).}
