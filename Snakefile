@@ -5,7 +5,13 @@ from snakemake.utils import min_version
 min_version("9.0")
 
 
-configfile: "config/config.yaml"
+# The default config runs unless the command line names its own: `--configfile X` runs X
+# alone (Snakemake would deep-merge it onto the default), while `--config key=value` still
+# edits the default. Not `replace-workflow-config` in a profile: with it, Snakemake drops
+# the workflow's config for any command-line config, a bare `--config key=value` included.
+if not workflow.overwrite_configfiles:
+
+    configfile: "config/config.yaml"
 
 
 report: "workflow/report/workflow.rst"

@@ -38,10 +38,10 @@ def main() -> None:
         T_wl = trajectory.poses(np.array([t]))[0] @ rig.T_vehicle_lidar
         near = np.hypot(table["x"] - T_wl[0, 3], table["y"] - T_wl[1, 3]) <= 50
         xyz = scan.xyz.astype(np.float64)
-        t_labels, _ = best_of(lambda: render_xdmap(xyz, T_wl, table, rig.lidar, LabelParams()), 5)
+        t_labels, _ = best_of(lambda: render_xdmap(xyz, T_wl, table, rig.lidar, 50.0, LabelParams()), 5)
         t_zbuf, _ = best_of(lambda: project_points(xyz, rig.lidar), 5)
         t_argsort, _ = best_of(lambda: project_points_argsort(xyz, rig.lidar), 5)
-        out = render_xdmap(xyz, T_wl, table, rig.lidar, LabelParams())
+        out = render_xdmap(xyz, T_wl, table, rig.lidar, 50.0, LabelParams())
         print(f"labels {name} {rig.lidar.rows}x{rig.lidar.columns}, {len(xyz) / 1e3:.0f}k points, {int(near.sum())} "
               f"elements within 50 m: {1 / t_labels:.1f} frames/s ({1e3 * t_labels:.0f} ms, 2D + 3D; "
               f"{int((out.point_semantic != labels.BACKGROUND).sum())} points labelled); projection z-buffer "

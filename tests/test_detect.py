@@ -9,11 +9,14 @@ import pandas as pd
 import pytest
 from pycocotools import mask as coco_mask
 
-from xdmap import io, labels
+from xdmap import artifacts, io, labels
+from xdmap.config import load_schema
 from xdmap.detect import masks
-from xdmap.detect.base import (Detection, DetectionError, check_detection, detect_drive, load_detections, mask_of,
-                               make_detector, save_detections)
-from xdmap.detect.imported import ImportedDetector, id_to_rgb
+from xdmap.detect.base import Detection, DetectionError, check_detection, detect_drive
+from xdmap.detect.factory import DETECTORS, make_detector
+from xdmap.detect.imported import ImportedDetector
+from xdmap.detect.masks import mask_of
+from xdmap.formats.coco_panoptic import id_to_rgb
 from xdmap.detect.mask2former import Mask2FormerDetector, map_labels
 from xdmap.detect.simulated import ErrorModel, SimulatedDetector
 from xdmap.drive import RawDrive
@@ -185,7 +188,7 @@ def test_imported_coco_panoptic_masks(tmp_path):
     found = det.detect(4, np.zeros((H, W, 3), np.uint8))
     assert [(d.label, d.score) for d in found] == [(labels.POLE, 0.8), (labels.TRAFFIC_SIGN, 1.0)]
     assert np.array_equal(found[0].mask, ids == 1001) and np.array_equal(found[1].mask, ids == 2002)
-    assert det.skipped["unmapped_category"] == 1
+    assert det.counts["unmapped_category"] == 1
     assert det.detect(5, np.zeros((H, W, 3), np.uint8)) == []  # no annotation: no detections
 
 
@@ -208,8 +211,9 @@ def test_detections_table_of_a_simulated_drive_round_trips(ci_drive, ci_config, 
     assert len(table) > 20 and set(table["class"]) <= set(labels.OBJECT_CLASSES)
     assert list(table["detection"]) == list(range(len(table)))
     path = tmp_path / "detections.parquet"
-    save_detections(path, table)
-    loaded = load_detections(path)
+    artifacts.DETECTIONS.save(path, table, sequence="ci_a")
+    loaded = artifacts.DETECTIONS.load(path, sequence="ci_a")
+    pd.testing.assert_frame_equal(loaded, table)
     row = loaded.iloc[len(loaded) // 2]
     mask = mask_of(row)
     assert mask.shape == (72, 192) and mask.sum() == row["area"]
@@ -219,6 +223,12 @@ def test_detections_table_of_a_simulated_drive_round_trips(ci_drive, ci_config, 
     # most detections sit on a true object of their class
     ids = drive.camera_ids(int(row["frame"]))
     assert np.isin(ids[mask], drive.truth_objects()["id"]).mean() > 0.5
-    pd.DataFrame({"frame": [1]}).to_parquet(path)
-    with pytest.raises(DetectionError, match="missing column"):
-        load_detections(path)
+    with pytest.raises(artifacts.ArtifactError, match="field 'score': expected the detections columns"):
+        artifacts.DETECTIONS.save(path, table.drop(columns=["score"]), sequence="ci_a")
+
+
+def test_the_factory_knows_exactly_the_kinds_of_the_schema():
+    kinds = load_schema()["$defs"]["detector"]["properties"]["kind"]["enum"]
+    assert sorted(DETECTORS) == sorted(kinds)
+    with pytest.raises(ValueError, match="unknown detector 'yolo'"):
+        make_detector({"kind": "yolo"}, None, 0)

@@ -13,17 +13,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.mapping_scenes import CAMERA, camera_pose, cylinder_evidence, plate_evidence
-from xdmap import labels
+from xdmap import artifacts, labels
 from xdmap.detect import masks
 from xdmap.drive import RawDrive
 from xdmap.mapping.associate import AssociationParams, associate
-from xdmap.mapping.build import MAP_COLUMNS, MapParams, build_map
+from xdmap.mapping.build import MapParams, build_map
 from xdmap.mapping.export import save_ply
+from xdmap.mapping.facing import FacingParams, column_points, front_vote
 from xdmap.mapping.fit import Evidence, FitParams, fit_cylinder, fit_sign, plate_sdf
 from xdmap.mapping.observations import GateParams, Observation, depth_gate
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map
-from xdmap.poses.estimate import load_poses
 
 
 def test_edge_points_lie_half_a_pixel_outside_the_mask():
@@ -121,12 +121,9 @@ def test_association_groups_views_merges_fragments_and_drops_one_offs():
 
 def test_empty_detections_give_an_empty_map_and_a_warning(ci_drive, caplog):
     drive = RawDrive.open(ci_drive)
-    from xdmap.detect.base import SCHEMA
-
-    empty = pd.DataFrame({name: pd.Series(dtype="object") for name in SCHEMA.names})
     with caplog.at_level(logging.WARNING):
-        table, rejected = build_map(drive, empty, None, MapParams())
-    assert len(table) == 0 and list(table.columns)[: len(MAP_COLUMNS)] == list(MAP_COLUMNS) and len(rejected) == 0
+        table, rejected = build_map(drive, artifacts.DETECTIONS.empty(), None, MapParams())
+    assert len(table) == 0 and list(table.columns) == artifacts.MAP.names and len(rejected) == 0
     assert "no detections; the map is empty" in caplog.text
 
 
@@ -159,23 +156,54 @@ def test_quality_summary_and_table1_known_counts():
                             "shape_ok": np.nan, "frame": "local", "sequence": "a"}])
     row = summarise(counts, errors).iloc[0]
     assert (row["recall"], row["precision"], row["median_position_m"]) == (0.5, 0.5, 0.1)
-    assert list(quality_table(counts, errors)["sequence"]) == ["a", "all"]
+    assert np.isnan(row["facing_within_10deg"])  # no plates: no facing
+    assert list(quality_table({"a": counts}, {"a": errors})["sequence"]) == ["a", "all"]
+    signs = errors.iloc[[0, 0, 0, 0]].assign(**{"class": 3, "facing_deg": [2.0, 9.9, 179.0, 30.0], "shape_ok": 1.0})
+    sign_counts = counts.assign(**{"class": "traffic_sign", "truth": 4, "elements": 4, "matched": 4, "matched_any": 4})
+    row = summarise(sign_counts, signs).iloc[0]
+    assert row["median_facing_deg"] == pytest.approx(19.95) and row["facing_within_10deg"] == 0.5
     poses = pd.DataFrame({"x": [0.0, 3.0, 3.0], "y": [0.0, 4.0, 4.0]})
     split = pd.DataFrame({"sequence": "a", "split": ["train", "test", "test"], "evaluate": [False, True, False]})
     maps = {"a": pd.DataFrame({"class": [1, 1, 2, 3]})}
-    t1 = table1({"a": poses}, split, maps)
+    t1 = table1({"a": poses}, {"a": split}, maps)
     assert t1.iloc[0][["length_km", "f_train", "f_eval", "n_TS", "n_TL", "n_P"]].tolist() == [0.005, 1, 1, 1, 1, 2]
     assert t1.iloc[-1]["sequence"] == "Total"
 
 
+def _post_points(offset_m: float, radius_m: float, sensor_side: float, n: int = 9) -> np.ndarray:
+    """Points [n,3] on the half of a vertical post surface that faces a sensor on the plate's
+    sensor_side (+1: the normal's side), the post's axis offset_m along the normal, below a
+    plate of height 1 m centred at the origin facing +x (across = +y)."""
+    a = np.linspace(-0.8, 0.8, n) * np.pi / 2
+    depth = offset_m + sensor_side * radius_m * np.cos(a)
+    return np.stack([depth, radius_m * np.sin(a), np.linspace(-0.7, -1.5, n)], axis=1)
+
+
+@pytest.mark.parametrize("post_side", [-1.0, 1.0])
+@pytest.mark.parametrize("sensor_side", [-1.0, 1.0])
+@pytest.mark.parametrize("radius", [0.04, 0.06])
+def test_the_post_under_a_sign_tells_its_front_from_either_side(post_side, sensor_side, radius):
+    """A plate facing +x whose post stands on post_side (the front is the other side): every
+    sensor position finds the front, seeing the post behind the plate or in front of it."""
+    sign = pd.Series({"x": 0.0, "y": 0.0, "z": 0.0, "yaw": 0.0, "height": 1.0})
+    params = FacingParams()
+    post = _post_points(post_side * (0.02 + radius), radius, sensor_side)
+    clutter = np.array([[0.0, 0.0, -0.4], [0.5, 0.0, -1.0], [0.0, 0.9, -1.0], [0.0, 0.0, -3.0]])  # plate, off-column
+    depth = column_points(np.vstack([post, clutter]), sign, params)
+    assert len(depth) == len(post)
+    assert front_vote(depth, sensor_side, params) == -post_side
+
+
 def test_map_of_a_simulated_drive_exports_a_ply(ci_drive, ci_config, tmp_path):
-    from xdmap.detect.base import detect_drive, make_detector
+    from xdmap.detect.base import detect_drive
+    from xdmap.detect.factory import make_detector
     from xdmap.poses.estimate import PoseParams, estimate_poses
 
     drive = RawDrive.open(ci_drive)
     detections = detect_drive(make_detector(ci_config["detector"], drive, ci_config["seed"]), drive)
-    estimate_poses(drive, PoseParams()).to_parquet(tmp_path / "poses.parquet")
-    _, track = load_poses(tmp_path / "poses.parquet")
+    poses = estimate_poses(drive, PoseParams())
+    artifacts.POSES.save(tmp_path / "poses.parquet", poses, sequence="ci_a")
+    track = artifacts.load_poses(tmp_path / "poses.parquet").track
     table, rejected = build_map(drive, detections, track, MapParams.from_config(ci_config["mapping"]))
     assert len(table) >= 3 and set(table["class"]) <= set(labels.OBJECT_CLASSES)
     assert (table["n_detections"] >= 3).all() and len(rejected) > 0 and rejected["reason"].str.len().min() > 0
@@ -184,11 +212,15 @@ def test_map_of_a_simulated_drive_exports_a_ply(ci_drive, ci_config, tmp_path):
     save_ply(tmp_path / "map.ply", table)
     mesh = o3d.io.read_triangle_mesh(str(tmp_path / "map.ply"))
     assert len(mesh.triangles) > 10 * len(table)
-    # scoring: the fitted map finds true objects; an empty map scores zero recall and still runs
-    poses = pd.read_parquet(tmp_path / "poses.parquet")
+    # scoring: the fitted map finds true objects, and its signs face the way they do; an empty
+    # map scores zero recall and still runs
     counts, errors = map_quality(drive, table, detections, poses)
     local = summarise(counts, errors).query("frame == 'local'")
     assert local["matched"].sum() >= 3 and errors.query("frame == 'local'")["position_m"].max() < 0.5
+    signs = errors.query("frame == 'local' and `class` == 3")
+    assert len(signs) >= 2 and (signs["facing_deg"] < 10).all()
+    assert set(table.loc[table["class"] == 3, "facing"]) <= {"post_points", "post", "cameras"}
+    assert (table.loc[table["class"] != 3, "facing"] == "").all()
     empty, _ = build_map(drive, detections.iloc[:0], track, MapParams())
     counts, errors = map_quality(drive, empty, detections.iloc[:0], poses)
     assert counts["matched"].sum() == 0 and len(errors) == 0

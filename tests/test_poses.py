@@ -9,9 +9,10 @@ import pytest
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.poses import graph
-from xdmap.poses.estimate import POSES_COLUMNS, PoseParams, estimate_poses, load_poses
+from xdmap import artifacts
+from xdmap.poses.estimate import PoseParams, estimate_poses
 from xdmap.poses.lidar_odometry import LIDAR, WHEEL, IcpParams, LidarOdometry
-from xdmap.poses.quality import align_rigid, pose_quality, quality_table
+from xdmap.poses.quality import GOALS, align_rigid, pose_quality, quality_table
 from xdmap.poses.wheel import WheelOdometry
 
 
@@ -126,8 +127,8 @@ def test_quality_known_answers():
     assert q["rpe_pairs"] == int((path + 10.0 <= path[-1]).sum())
     R = se3.from_xyz_yaw(np.zeros(3), 0.3)
     assert np.allclose(align_rigid(T[:, :3, 3], se3.apply(R, T[:, :3, 3])), R)
-    table = quality_table([{"sequence": "a", **pose_quality(shifted, T), "median_sigma_xy_m": 0.1},
-                           {"sequence": "b", **pose_quality(T, T), "median_sigma_xy_m": 0.2}])
+    table = quality_table({"a": {**pose_quality(shifted, T), "median_sigma_xy_m": 0.1},
+                           "b": {**pose_quality(T, T), "median_sigma_xy_m": 0.2}})
     assert table.iloc[-1]["sequence"] == "all"
     assert table.iloc[-1]["ate_trans_rmse_m"] == pytest.approx(np.sqrt(0.25 / 2))
     assert list(table["ate_trans_rmse_m_meets_goal"]) == [False, True, False]
@@ -173,17 +174,15 @@ def test_an_empty_scan_falls_back_to_the_wheels(ci_drive):
 def test_estimate_poses_writes_the_documented_table(ci_drive, tmp_path):
     drive = RawDrive.open(ci_drive)
     table = estimate_poses(drive, PoseParams())
-    assert list(table.columns) == list(POSES_COLUMNS) and len(table) == len(drive.frames)
+    assert list(table.columns) == artifacts.POSES.names and len(table) == len(drive.frames)
     assert (table["motion"].iloc[1:] == LIDAR).all() and table["motion"].iloc[0] == "start"
     _, T_est = RawDrive.poses_matrix(table)
     _, T_true = RawDrive.poses_matrix(drive.truth_poses())
     q = pose_quality(T_est, T_true)
-    assert q["ate_aligned_trans_rmse_m"] < 0.05 and q["rpe_trans_rmse_m"] < 0.03
-    assert q["ate_trans_rmse_m"] < 2.0  # the GNSS bias (0.5 m sigma) is in the absolute error
+    # the goals (RPE over 10 m); ATE only after alignment: the GNSS bias (0.5 m sigma) is in the absolute error
+    assert q["rpe_trans_rmse_m"] <= GOALS["rpe_trans_rmse_m"] and q["rpe_rot_rmse_deg"] <= GOALS["rpe_rot_rmse_deg"]
+    assert q["ate_aligned_trans_rmse_m"] <= GOALS["ate_trans_rmse_m"] and q["ate_trans_rmse_m"] < 2.0
     path = tmp_path / "poses.parquet"
-    table.to_parquet(path)
-    loaded, track = load_poses(path)
-    assert np.allclose(track.at(table["t"].to_numpy()), T_est)
-    table.drop(columns=["sigma_x"]).to_parquet(path)
-    with pytest.raises(ValueError, match="missing column.*sigma_x"):
-        load_poses(path)
+    artifacts.POSES.save(path, table, sequence="ci_a")
+    poses = artifacts.load_poses(path, sequence="ci_a")
+    assert poses.sequence == "ci_a" and np.allclose(poses.track.at(table["t"].to_numpy()), T_est)

@@ -1,24 +1,32 @@
-"""Integration: the whole workflow on config/ci.yaml in a temporary directory, outputs checked by value."""
+"""Integration: the whole workflow on config/ci.yaml in a temporary directory, outputs checked by
+value; the README's commands from the checkout root, counted in dry runs; what an edit to one
+sequence reruns."""
 
 from __future__ import annotations
 
-import json
+import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
 from tests.conftest import REPO
-from xdmap import io
+from xdmap import artifacts, figures, io, labels
 from xdmap.config import load_config
 from xdmap.drive import RawDrive
+from xdmap.poses.quality import GOALS, pose_quality
 from xdmap.sim.drive import Rig, city_from_config, trigger_times
 from xdmap.sim.trajectory import drive
+from xdmap.split import frames_used
+from xdmap.variants import Variant
 
 SNAKEMAKE = Path(sys.executable).with_name("snakemake")
+CI = load_config(REPO / "config" / "ci.yaml")
 pytestmark = pytest.mark.integration
 
 
@@ -26,6 +34,33 @@ def _snakemake(workdir: Path, *args: str, config: Path = REPO / "config" / "ci.y
     cmd = [str(SNAKEMAKE), "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
            "--configfile", str(config), "--cores", "2", *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+
+
+def planned_jobs(output: str) -> dict[str, int]:
+    """Jobs per rule from the 'Job stats' table of a Snakemake (dry) run."""
+    table = output.split("Job stats:", 1)[1].split("\n\n", 1)[0]
+    rows = [line.split() for line in table.strip().splitlines()[2:]]
+    return {rule: int(n) for rule, n in rows if rule != "total"}
+
+
+PER_SEQUENCE = ("simulate_drive", "check_drive", "detect", "estimate_poses", "pose_quality", "split", "fit_map",
+                "map_quality", "reproject")
+GLOBAL = ("effective_config", "pose_table", "split_check", "map_table", "table1", "reprojection_table", "label_table",
+          "all")
+
+
+def expected_jobs(config: dict, sequences: int | None = None, cities: int | None = None,
+                  label_figures: int = 1) -> dict[str, int]:
+    """The DAG of a config, per rule: every sequence's chain, its city, and the global steps;
+    ``sequences``/``cities`` count only so many of them (an edit's reach)."""
+    S = len(config["sequences"]) if sequences is None else sequences
+    C = len(config["cities"]) if cities is None else cities
+    V, E = len(config["labels"]["variants"]), len(config["labels"]["export"])
+    jobs = {rule: S for rule in PER_SEQUENCE}
+    jobs.update({"render_labels": V * S, "label_quality": V * S, "export_labels": E * S, "network_inputs": 2 * S,
+                 "build_city": C, "plot_city": len(config["cities"]), "label_figures": label_figures})
+    jobs.update({rule: 1 for rule in GLOBAL})
+    return {rule: n for rule, n in jobs.items() if n}
 
 
 @pytest.fixture(scope="module")
@@ -38,13 +73,13 @@ def run(tmp_path_factory):
 
 def test_outputs_are_exactly_the_expected_ones(run):
     assert sorted(p.name for p in (run / "results").iterdir()) == sorted(
-        ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split.parquet", "tables",
-         "labels", "exports", "inputs"])
+        ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split_check.json",
+         "tables", "labels", "exports", "inputs"])
     for seq in ("ci_a", "ci_b"):
         assert sorted(p.name for p in (run / "results" / seq).iterdir()) == sorted(
-            ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json", "map.parquet",
-             "map_rejected.parquet", "map.ply", "map_quality_counts.parquet", "map_quality_errors.parquet",
-             "reprojection.parquet"])
+            ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json", "split.parquet",
+             "map.parquet", "map_rejected.parquet", "map.ply", "map_quality_counts.parquet",
+             "map_quality_errors.parquet", "reprojection.parquet"])
     assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == sorted(
         [f"{name}.{ext}" for name in ("pose_quality", "map_quality", "reprojection", "label_quality")
          for ext in ("csv", "md")]
@@ -56,17 +91,29 @@ def test_outputs_are_exactly_the_expected_ones(run):
     assert not list((run / "results").rglob("*.tmp*")), "temporary files left behind"
 
 
+def test_every_result_records_what_it_is_and_whose(run):
+    for seq in ("ci_a", "ci_b"):
+        assert artifacts.POSES.identity(run / "results" / seq / "poses.parquet") == {"sequence": seq}
+        assert artifacts.MAP.identity(run / "results" / seq / "map.parquet", sequence=seq)
+        with pytest.raises(artifacts.ArtifactError, match="field 'artifact': expected a map artifact, found 'poses'"):
+            artifacts.MAP.load(run / "results" / seq / "poses.parquet")
+    labels_b = artifacts.load_labels(run / "results" / "labels" / "b1_r50_f10_mc" / "ci_b" / "labels.npz")
+    assert (labels_b.variant, labels_b.sequence) == ("b1_r50_f10_mc", "ci_b")
+    city = artifacts.load_city(run / "results" / "cities" / "tiny")  # no config needed
+    pd.testing.assert_frame_equal(city.objects, city_from_config("tiny", CI).objects)
+    assert city.params == city_from_config("tiny", CI).params
+
+
 def test_effective_config_is_the_validated_config(run):
     saved = yaml.safe_load((run / "results" / "config.yaml").read_text())
-    assert saved == load_config(REPO / "config" / "ci.yaml")
+    assert saved == CI
 
 
 def test_drives_match_what_the_library_predicts(run):
-    config = load_config(REPO / "config" / "ci.yaml")
-    rig = Rig.from_config(config["sensors"])
-    city = city_from_config("tiny", config)
-    for seq, spec in config["sequences"].items():
-        summary = json.loads((run / "results" / seq / "drive_summary.json").read_text())
+    rig = Rig.from_config(CI["sensors"])
+    city = city_from_config("tiny", CI)
+    for seq, spec in CI["sequences"].items():
+        summary = artifacts.DRIVE_SUMMARY.load(run / "results" / seq / "drive_summary.json", sequence=seq)
         trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
         expected_times = trigger_times(trajectory, rig)
         assert summary["n_frames"] == len(expected_times) > 20
@@ -79,41 +126,38 @@ def test_drives_match_what_the_library_predicts(run):
         assert raw.meta.lidar.shape == (16, 256) and (raw.meta.camera.width, raw.meta.camera.height) == (192, 72)
 
 
-def test_city_objects_and_figure(run):
-    config = load_config(REPO / "config" / "ci.yaml")
-    city = city_from_config("tiny", config)
-    import pandas as pd
+def _colour_pixels(image: np.ndarray, rgb, tol: int = 10) -> int:
+    return int((np.abs(image[..., :3].astype(int) - np.array(rgb)).max(axis=-1) <= tol).sum())
 
-    stored = pd.read_parquet(run / "results" / "cities" / "tiny" / "objects.parquet")
-    pd.testing.assert_frame_equal(stored, city.objects)
+
+def test_city_figure_shows_every_object_class(run):
     image = io.load_png(run / "results" / "figures" / "city_tiny.png")
-    assert image.shape[0] > 400 and image.shape[1] > 400 and image.std() > 10
+    assert image.shape[:2] == (8 * 120, 10 * 120)
+    for c in labels.OBJECT_CLASSES:
+        assert _colour_pixels(image, labels.CLASSES[c][1]) > 0, labels.class_name(c)
 
 
 def test_poses_match_the_truth_and_the_quality_table(run):
-    import pandas as pd
-
-    from xdmap.poses.estimate import load_poses
-    from xdmap.poses.quality import pose_quality
-
     table = pd.read_csv(run / "results" / "tables" / "pose_quality.csv")
     assert list(table["sequence"]) == ["ci_a", "ci_b", "all"]
     for seq in ("ci_a", "ci_b"):
-        poses, _ = load_poses(run / "results" / seq / "poses.parquet")
+        poses = artifacts.load_poses(run / "results" / seq / "poses.parquet", sequence=seq).table
         raw = RawDrive.open(run / "results" / "drives" / seq)
         assert list(poses["frame"]) == list(raw.frames["frame"])
         q = pose_quality(RawDrive.poses_matrix(poses)[1], RawDrive.poses_matrix(raw.truth_poses())[1])
         row = table[table["sequence"] == seq].iloc[0]
         assert row["ate_aligned_trans_rmse_m"] == pytest.approx(q["ate_aligned_trans_rmse_m"], rel=1e-9)
-        assert q["ate_aligned_trans_rmse_m"] < 0.05 and q["rpe_trans_rmse_m"] < 0.03 and q["ate_trans_rmse_m"] < 2.0
-        assert (poses["motion"].iloc[1:] == "lidar").all()
+        # the goals: RPE over 10 m; ATE after alignment (the GNSS bias is in the absolute error)
+        assert q["rpe_trans_rmse_m"] <= GOALS["rpe_trans_rmse_m"] and q["rpe_rot_rmse_deg"] <= GOALS["rpe_rot_rmse_deg"]
+        assert q["ate_aligned_trans_rmse_m"] <= GOALS["ate_trans_rmse_m"] and q["ate_trans_rmse_m"] < 2.0
+        assert bool(row["rpe_trans_rmse_m_meets_goal"]) and (poses["motion"].iloc[1:] == "lidar").all()
 
 
 def test_detections_sit_on_true_objects(run):
-    from xdmap.detect.base import load_detections, mask_of
+    from xdmap.detect.masks import mask_of
 
     for seq in ("ci_a", "ci_b"):
-        detections = load_detections(run / "results" / seq / "detections.parquet")
+        detections = artifacts.DETECTIONS.load(run / "results" / seq / "detections.parquet", sequence=seq)
         raw = RawDrive.open(run / "results" / "drives" / seq)
         objects = raw.truth_objects()
         label_of = np.zeros(int(objects["id"].max()) + 1, np.int64)  # ids 1, 2 (road, sidewalk): background
@@ -129,86 +173,98 @@ def test_detections_sit_on_true_objects(run):
 
 
 def test_split_is_checked_and_follows_the_test_area(run):
-    import pandas as pd
-
-    from xdmap.split import check_split
-
-    split = pd.read_parquet(run / "results" / "split.parquet")
+    splits = {seq: artifacts.SPLIT.load(run / "results" / seq / "split.parquet", sequence=seq) for seq in CI["sequences"]}
+    split = pd.concat(list(splits.values()))
     counts = split["split"].value_counts().to_dict()
     assert counts["train"] > 0 and counts["test"] > 0
     test = split[split["split"] == "test"]
     assert test["x"].between(120, 170).all() and test["y"].between(40, 100).all()
-    assert check_split(split, 20.0)["test"] == counts["test"]
+    check = artifacts.SPLIT_CHECK.load(run / "results" / "split_check.json")
+    assert check["cities"]["tiny"] == {**{s: counts.get(s, 0) for s in ("train", "test", "buffer")},
+                                       "evaluated": int(split["evaluate"].sum())}
+    assert check["sequences"] == ["ci_a", "ci_b"] and check["min_distance_m"] == CI["split"]["buffer_m"]
     assert split.loc[split["evaluate"], "split"].eq("test").all()
-    assert int(split["evaluate"].sum()) == sum(
-        len(part[part["split"] == "test"].iloc[::5]) for _, part in split.groupby("sequence"))
+    assert int(split["evaluate"].sum()) == sum(len(p[p["split"] == "test"].iloc[::5]) for p in splits.values())
     image = io.load_png(run / "results" / "figures" / "split.png")
-    assert image.shape[0] > 400 and image.std() > 10
+    for name, colour in figures.SPLIT_COLOURS.items():
+        if counts.get(name):
+            assert _colour_pixels(image, [int(colour[k:k + 2], 16) for k in (1, 3, 5)]) > 0, name
 
 
 def test_map_elements_table1_and_reprojection(run):
-    import pandas as pd
-
-    from xdmap.mapping.build import MAP_COLUMNS
-
-    split = pd.read_parquet(run / "results" / "split.parquet")
     table1 = pd.read_csv(run / "results" / "tables" / "table1.csv")
     assert list(table1["sequence"]) == ["ci_a", "ci_b", "Total"]
     for seq in ("ci_a", "ci_b"):
-        m = pd.read_parquet(run / "results" / seq / "map.parquet")
-        assert list(m.columns) == [*MAP_COLUMNS, "detections"] and len(m) > 0
+        m = artifacts.MAP.load(run / "results" / seq / "map.parquet", sequence=seq)
+        assert list(m.columns) == artifacts.MAP.names and len(m) > 0
         assert (m["n_detections"] >= 3).all() and m["element"].is_unique
         row = table1[table1["sequence"] == seq].iloc[0]
         assert row["n_P"] == (m["class"] == 1).sum() and row["n_TS"] == (m["class"] == 3).sum()
-        part = split[split["sequence"] == seq]
+        part = artifacts.SPLIT.load(run / "results" / seq / "split.parquet")
         assert row["f_train"] == (part["split"] == "train").sum() and row["f_eval"] == part["evaluate"].sum()
-        errors = pd.read_parquet(run / "results" / seq / "map_quality_errors.parquet")
+        errors = artifacts.MAP_ERRORS.load(run / "results" / seq / "map_quality_errors.parquet", sequence=seq)
         local = errors[errors["frame"] == "local"]
         assert len(local) > 0 and local["position_m"].max() < 0.5
-        rejected = pd.read_parquet(run / "results" / seq / "map_rejected.parquet")
+        # every sign faces the way it does: ci_b's sign 128 faces away from the road, seen only from behind
+        assert (local.loc[local["class"] == labels.TRAFFIC_SIGN, "facing_deg"] < 10).all()
+        rejected = artifacts.REJECTED.load(run / "results" / seq / "map_rejected.parquet")
         assert rejected["reason"].str.len().min() > 0
+    back = artifacts.MAP_ERRORS.load(run / "results" / "ci_b" / "map_quality_errors.parquet")
+    assert 128 in back.loc[back["frame"] == "local", "truth_instance"].tolist()
     quality = pd.read_csv(run / "results" / "tables" / "map_quality.csv")
     assert set(quality["sequence"]) == {"ci_a", "ci_b", "all"} and set(quality["frame"]) == {"local", "global"}
+    signs = quality[(quality["sequence"] == "all") & (quality["frame"] == "local") & (quality["class"] == "traffic_sign")]
+    assert signs["facing_within_10deg"].iloc[0] == 1.0 and signs["median_facing_deg"].iloc[0] < 5
     reprojection = pd.read_csv(run / "results" / "tables" / "reprojection.csv")
-    scores = pd.concat([pd.read_parquet(run / "results" / s / "reprojection.parquet") for s in ("ci_a", "ci_b")])
+    scores = pd.concat([artifacts.REPROJECTION.load(run / "results" / s / "reprojection.parquet") for s in ("ci_a", "ci_b")])
     assert reprojection.iloc[-1]["instances"] == len(scores) > 0
     assert reprojection.iloc[-1]["iou_map"] == pytest.approx(scores["iou_map"].mean())
 
 
+def _never_in_view(raw: RawDrive) -> np.ndarray:
+    """[W] bool: range-image columns the camera sees at no range (min to max) on any beam, and
+    neither do their neighbours; from the rig and the pinhole model (K, width, height) alone."""
+    lidar, cam = raw.meta.lidar, raw.meta.camera
+    ranges = np.linspace(lidar.min_range_m, lidar.max_range_m, 60)
+    points = lidar.directions()[None] * ranges[:, None, None, None]  # [R,H,W,3]
+    T = raw.meta.T_camera_lidar
+    p = points @ T[:3, :3].T + T[:3, 3]
+    z = p[..., 2]
+    u = cam.K[0, 0] * p[..., 0] / np.where(z > 0, z, 1) + cam.K[0, 2]
+    v = cam.K[1, 1] * p[..., 1] / np.where(z > 0, z, 1) + cam.K[1, 2]
+    seen = ((z > 0) & (u >= -0.5) & (u < cam.width - 0.5) & (v >= -0.5) & (v < cam.height - 0.5)).any(axis=(0, 1))
+    return ~(seen | np.roll(seen, 1) | np.roll(seen, -1))
+
+
 def test_labels_of_every_variant_and_their_quality(run):
-    import pandas as pd
-
-    from xdmap.render.sequence import frames_to_render
-    from xdmap.variants import Variant
-
-    config = load_config(REPO / "config" / "ci.yaml")
-    variants = config["labels"]["variants"]
+    variants = CI["labels"]["variants"]
     assert sorted(p.name for p in (run / "results" / "labels").iterdir()) == sorted(variants)
-    split = pd.read_parquet(run / "results" / "split.parquet")
+    split = artifacts.SPLIT.load(run / "results" / "ci_b" / "split.parquet")
+    raw = RawDrive.open(run / "results" / "drives" / "ci_b")
+    rear = _never_in_view(raw)
+    assert 0.3 < rear.mean() < 0.8  # a ~100 degree camera misses most of the turn
     for name in ("xdmap_r50_f10_mc", "b2_r50_f10_mc", "xdmap_r50_f2_mc"):
-        raw = RawDrive.open(run / "results" / "drives" / "ci_b")
-        with np.load(run / "results" / "labels" / name / "ci_b" / "labels.npz") as data:
-            frames, semantic, offsets = data["frames"], data["semantic"], data["point_offsets"]
-            point_semantic = data["point_semantic"]
-        assert frames.tolist() == frames_to_render(split, "ci_b", Variant.parse(name), 10.0)
-        assert semantic.shape == (len(frames), 16, 256) and set(np.unique(semantic)) <= {0, 1, 2, 3, 255}
-        assert offsets[-1] == len(point_semantic) == sum(len(raw.scan(int(f))) for f in frames)
+        rendered = artifacts.load_labels(run / "results" / "labels" / name / "ci_b" / "labels.npz", variant=name)
+        assert rendered.frames.tolist() == frames_used(split, 10.0, Variant.parse(name).rate_hz)
+        assert rendered.semantic.shape == (len(rendered.frames), 16, 256)
+        assert set(np.unique(rendered.semantic)) <= {0, 1, 2, 3, 255}
+        assert rendered.point_offsets[-1] == sum(len(raw.scan(int(f))) for f in rendered.frames)
         if name.startswith("b2"):
-            assert (semantic[:, :, :40] == 255).all()  # the rear: outside the camera's view
+            assert (rendered.semantic[:, :, rear] == 255).all()  # outside the camera's view
         else:
-            assert not (semantic == 255).any()  # XD-MAP labels all around
+            assert not (rendered.semantic == 255).any()  # XD-MAP labels all around
+            assert (rendered.semantic[:, :, rear] > 0).any()  # also where the camera never looked
     export = run / "results" / "exports" / "xdmap_r50_f10_mc" / "ci_b"
     assert sorted(p.name for p in export.iterdir() if not p.name.startswith(".")) == ["coco_panoptic", "semantickitti"]
-    with np.load(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_b" / "labels.npz") as data:
-        frames, offsets, point_semantic = data["frames"], data["point_offsets"], data["point_semantic"]
+    rendered = artifacts.load_labels(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_b" / "labels.npz")
     labels_sk = sorted((export / "semantickitti" / "labels").iterdir())
-    assert [p.stem for p in labels_sk] == [f"{f:06d}" for f in frames]
+    assert [p.stem for p in labels_sk] == [f"{f:06d}" for f in rendered.frames]
     first = np.fromfile(labels_sk[0], dtype=np.uint32)
-    assert np.array_equal(first & 0xFFFF, point_semantic[offsets[0]:offsets[1]])
+    assert np.array_equal(first & 0xFFFF, rendered.points(0)[0])
     for mc in ("mc", "nomc"):
-        with np.load(run / "results" / "inputs" / mc / "ci_b" / "inputs.npz") as data:
-            assert data["channels"].shape == (len(data["frames"]), 5, 16, 256)
-            assert data["valid"].any() and (data["channels"][:, 0][data["valid"]] > 0).all()
+        inputs = artifacts.load_inputs(run / "results" / "inputs" / mc / "ci_b" / "inputs.npz", sequence="ci_b", mc=mc)
+        assert inputs.channels.shape == (len(inputs.frames), 5, 16, 256) and inputs.motion_compensation == (mc == "mc")
+        assert inputs.valid.any() and (inputs.channels[:, 0][inputs.valid] > 0).all()
     table = pd.read_csv(run / "results" / "tables" / "label_quality.csv")
     assert set(table["variant"]) == set(variants) and set(table["sequence"]) == {"ci_a", "ci_b", "all"}
     pooled = table[table["sequence"] == "all"].set_index("variant")
@@ -217,10 +273,60 @@ def test_labels_of_every_variant_and_their_quality(run):
     assert pooled.loc["xdmap_r50_f10_mc", "miou3d"] > pooled.loc["b1_r50_f10_mc", "miou3d"]
 
 
+def test_label_figures_show_the_labels_in_their_class_colours(run):
+    from xdmap.render.label_figures import overlay_frame
+
+    overlay = io.load_png(run / "results" / "figures" / "label_overlays.png")
+    xdmap = artifacts.load_labels(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_a" / "labels.npz")
+    shown = np.unique(xdmap.semantic[xdmap.index(overlay_frame(xdmap))])
+    assert set(shown) & set(labels.OBJECT_CLASSES)
+    for c in (*labels.OBJECT_CLASSES, labels.IGNORE):  # the frame's classes in their colours, the baselines' ignore
+        if c in shown or c == labels.IGNORE:
+            assert _colour_pixels(overlay, labels.CLASSES[c][1], tol=1) > 0, labels.class_name(c)
+    sizes = io.load_png(run / "results" / "figures" / "instance_size_vs_distance.png")
+    assert sizes.shape[:2] == (4 * 110, 12 * 110)
+
+
 def test_rerun_has_nothing_to_do(run):
     result = _snakemake(run, "--dry-run")
     assert result.returncode == 0
     assert "Nothing to be done" in result.stdout + result.stderr
+
+
+def test_an_edit_to_one_sequence_reruns_its_chain_and_the_global_steps_only(run, tmp_path):
+    edited = yaml.safe_load((REPO / "config" / "ci.yaml").read_text())
+    edited["sequences"]["ci_b"]["speed_mps"] = 11
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(edited, sort_keys=True))  # every key reordered too: that reruns nothing
+    result = _snakemake(run, "--dry-run", config=path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    # ci_b's chain, the city figure (its routes) and the steps over every sequence; not ci_a's
+    # chain, nor the city, nor the label figures of ci_a
+    assert planned_jobs(result.stdout + result.stderr) == expected_jobs(CI, sequences=1, cities=0, label_figures=0)
+    assert "seq=ci_a" not in result.stdout + result.stderr
+
+
+def _readme_command(pattern: str) -> str:
+    """The one command of the README's shell blocks that matches ``pattern``."""
+    blocks = re.findall(r"```sh\n(.*?)```", (REPO / "README.md").read_text(), re.S)
+    lines = [line.split("#")[0].strip() for block in blocks for line in block.splitlines()]
+    found = [line for line in lines if re.fullmatch(pattern, line)]
+    assert len(found) == 1, f"README: expected one command matching {pattern!r}, found {found}"
+    return found[0]
+
+
+@pytest.mark.parametrize("pattern, config", [(r"\.venv/bin/snakemake --cores 2", "config.yaml"),
+                                             (r"\.venv/bin/snakemake --cores 2 --configfile config/ci.yaml", "ci.yaml")])
+def test_the_readme_commands_run_their_config_alone(pattern, config):
+    """From the checkout root, exactly as the README writes them (planned as a dry run of the
+    whole DAG): the default config alone, and another config alone, not merged onto it."""
+    command = shlex.split(_readme_command(pattern))
+    if not (REPO / command[0]).exists():
+        command[0] = str(SNAKEMAKE)
+    result = subprocess.run([*command, "--dry-run", "--forceall"], cwd=REPO, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert planned_jobs(result.stdout + result.stderr) == expected_jobs(load_config(REPO / "config" / config))
 
 
 def test_config_typo_stops_the_workflow_before_any_job(tmp_path):

@@ -8,7 +8,7 @@ import pandas as pd
 from xdmap import labels
 from xdmap.geometry import se3
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.render.xdmap_labels import LabelParams, render_xdmap
+from xdmap.render.xdmap_labels import LabelParams, render_xdmap, within_range
 
 LIDAR = SphericalLidar.uniform(32, 15.0, -25.0, 720, 0.1, 100.0, 0.5)
 T_WL = se3.make(np.eye(3), [0.0, 0.0, 1.9])  # LiDAR 1.9 m above the world origin
@@ -24,8 +24,8 @@ def _sign(element, x, y, z=2.5, w=0.8, h=0.8, yaw=np.pi, shape="rectangle"):
             "radius": np.nan, "height": h, "tilt_x": np.nan, "tilt_y": np.nan, "width": w, "yaw": yaw}
 
 
-def _render(rows, xyz=np.zeros((0, 3)), **kw):
-    return render_xdmap(xyz, T_WL, pd.DataFrame(rows), LIDAR, LabelParams(**kw))
+def _render(rows, xyz=np.zeros((0, 3)), range_m=50.0, **kw):
+    return render_xdmap(xyz, T_WL, pd.DataFrame(rows), LIDAR, range_m, LabelParams(**kw))
 
 
 def test_nearer_elements_overwrite_farther_ones():
@@ -72,6 +72,16 @@ def test_a_pole_behind_the_car_is_split_across_the_seam():
 
 
 def test_elements_beyond_tau_are_not_rendered():
-    out = _render([_pole(1, 40.0, 0.0), _pole(2, 60.0, 5.0)], element_range_m=50.0)
+    out = _render([_pole(1, 40.0, 0.0), _pole(2, 60.0, 5.0)], range_m=50.0)
     assert (out.instance == 1).any() and not (out.instance == 2).any()
-    assert _render([_pole(2, 60.0, 5.0)], element_range_m=70.0).instance.any()
+    assert _render([_pole(2, 60.0, 5.0)], range_m=70.0).instance.any()
+    # tau is the horizontal distance of the element's centre: a pole whose foot is in range but
+    # whose centre leans out of it is not drawn, one leaning in is
+    leaning = dict(_pole(3, 49.0, 0.0, h=6.0), tilt_x=0.5)  # centre at x = 49 + 0.5 * 3 = 50.5
+    assert not _render([leaning], range_m=50.0).instance.any()
+    assert _render([dict(leaning, tilt_x=-0.5)], range_m=50.0).instance.any()
+
+
+def test_within_range_is_the_horizontal_distance_from_the_sensor():
+    points = np.array([[30.0, 40.0, 0.0], [30.0, 40.0, 20.0], [30.0, 40.1, 0.0], [0.0, 0.0, 80.0]])
+    assert within_range(points, 50.0).tolist() == [True, True, False, True]

@@ -1,4 +1,5 @@
-"""Figures for the report."""
+"""Figures for the report. Each function returns a matplotlib Figure (what tests inspect:
+its panels and the colours it shows); :func:`save` writes it as PNG, atomically."""
 
 from __future__ import annotations
 
@@ -10,12 +11,26 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
-from xdmap import labels  # noqa: E402
+from xdmap import io, labels  # noqa: E402
+from xdmap.detect.masks import mask_of  # noqa: E402
 from xdmap.sim.city import City  # noqa: E402
 
 
-def city_map(city: City, routes: dict[str, pd.DataFrame], test_areas: list[dict], path: str | Path) -> None:
+def save(fig: Figure, path: str | Path) -> None:
+    """Write the figure as PNG (atomically) and close it."""
+    with io.atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+def class_colour(label: int) -> np.ndarray:
+    """[3] float RGB in [0, 1] of a label class (xdmap.labels)."""
+    return np.array(labels.CLASSES[label][1]) / 255.0
+
+
+def city_map(city: City, routes: dict[str, pd.DataFrame], test_areas: list[dict]) -> Figure:
     """Bird's-eye view: roads, facades, objects by class, each sequence's route and the test areas."""
     fig, ax = plt.subplots(figsize=(10, 8), dpi=120)
     half = city.params.road_half_m
@@ -32,8 +47,7 @@ def city_map(city: City, routes: dict[str, pd.DataFrame], test_areas: list[dict]
     ax.scatter(distractors["x"], distractors["y"], s=3, c="0.55", label="distractors (trees, bollards, cars)", zorder=2)
     for label in labels.OBJECT_CLASSES:
         rows = objects[(objects["label"] == label) & (objects["kind"] != "mast_arm")]
-        colour = np.array(labels.CLASSES[label][1]) / 255.0
-        ax.scatter(rows["x"], rows["y"], s=6, color=colour, label=f"{labels.class_name(label)} ({len(rows)})", zorder=3)
+        ax.scatter(rows["x"], rows["y"], s=6, color=class_colour(label), label=f"{labels.class_name(label)} ({len(rows)})", zorder=3)
     for name, poses in routes.items():
         ax.plot(poses["x"], poses["y"], lw=1.2, label=f"route {name}", zorder=4)
     for area in test_areas:
@@ -46,17 +60,17 @@ def city_map(city: City, routes: dict[str, pd.DataFrame], test_areas: list[dict]
     ax.set_title(f"City '{city.name}' ({city.edges['length'].sum() / 1000:.2f} km of road)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
 SPLIT_COLOURS = {"train": "#2b6cb0", "buffer": "#a0aec0", "test": "#e53e3e"}
 
 
-def split_map(split: pd.DataFrame, areas: list, buffer_m: float, path: str | Path) -> None:
-    """The geographic split (like the paper's Fig. 7): every frame's estimated position coloured
-    by its split, one panel per city, with the test polygons and their buffer distance."""
+def split_map(splits: dict[str, pd.DataFrame], areas: list, buffer_m: float) -> Figure:
+    """The geographic split (like the paper's Fig. 7) of every sequence ({sequence: split}): every
+    frame's estimated position coloured by its split, one panel per city, with the test polygons
+    and their buffer distance."""
+    split = pd.concat(list(splits.values()), ignore_index=True)
     cities = sorted(split["city"].unique())
     fig, axes = plt.subplots(1, len(cities), figsize=(8 * len(cities), 7), dpi=120, squeeze=False)
     for ax, city in zip(axes[0], cities):
@@ -82,34 +96,31 @@ def split_map(split: pd.DataFrame, areas: list, buffer_m: float, path: str | Pat
         ax.set_title(f"Split in city '{city}' (dashed: buffer of {buffer_m:g} m)")
         ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
 def reprojection(drive, table: pd.DataFrame, detections: pd.DataFrame, track, scores: pd.DataFrame,
-                 max_range_m: float, path: str | Path, n_images: int = 3) -> None:
+                 max_range_m: float, n_images: int = 3) -> Figure:
     """A few images (those with the most scored instances): the detector's masks (left) and the
     map rendered into the camera (right), coloured by class (the paper's Fig. 2, bottom row)."""
-    from xdmap.detect.base import mask_of
     from xdmap.mapping.reproject import render_map
 
     frames = scores["frame"].value_counts().index[:n_images].tolist() if len(scores) else \
         drive.frames["frame"].iloc[: n_images].tolist()
     fig, axes = plt.subplots(max(len(frames), 1), 2, figsize=(14, 2.6 * max(len(frames), 1)), dpi=110, squeeze=False)
     class_of = dict(zip(table["element"], table["class"]))
-    t_of = dict(zip(drive.frames["frame"], drive.frames["t"]))
     for row_axes, frame in zip(axes, frames):
         image = drive.image(int(frame)).astype(np.float32) / 255.0
         det_overlay = image.copy()
         for _, det in detections[detections["frame"] == frame].iterrows():
-            det_overlay[mask_of(det)] = 0.4 * det_overlay[mask_of(det)] + 0.6 * np.array(labels.CLASSES[int(det["class"])][1]) / 255
-        T_wc = track.at(np.array([t_of[frame]]))[0] @ drive.meta.T_vehicle_camera
+            m = mask_of(det)
+            det_overlay[m] = 0.4 * det_overlay[m] + 0.6 * class_colour(int(det["class"]))
+        T_wc = track.at(np.array([drive.trigger_time(int(frame))]))[0] @ drive.meta.T_vehicle_camera
         rendered = render_map(table, drive.meta.camera, T_wc, max_range_m)
         map_overlay = image.copy()
         for element in np.unique(rendered[rendered > 0]):
             m = rendered == element
-            map_overlay[m] = 0.4 * map_overlay[m] + 0.6 * np.array(labels.CLASSES[int(class_of[element])][1]) / 255
+            map_overlay[m] = 0.4 * map_overlay[m] + 0.6 * class_colour(int(class_of[element]))
         part = scores[scores["frame"] == frame]
         row_axes[0].imshow(det_overlay)
         row_axes[0].set_title(f"frame {frame}: detector (mean IoU {part['iou_detector'].mean():.2f})", fontsize=9)
@@ -118,19 +129,17 @@ def reprojection(drive, table: pd.DataFrame, detections: pd.DataFrame, track, sc
         for ax in row_axes:
             ax.axis("off")
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
 def _colourise(semantic: np.ndarray) -> np.ndarray:
     rgb = np.zeros(semantic.shape + (3,), np.float32)
-    for c, (_, colour) in labels.CLASSES.items():
-        rgb[semantic == c] = np.array(colour) / 255.0
+    for c in labels.CLASSES:
+        rgb[semantic == c] = class_colour(c)
     return rgb
 
 
-def label_overlays(range_image: np.ndarray, rendered: dict[str, np.ndarray], frame: int, path: str | Path) -> None:
+def label_overlays(range_image: np.ndarray, rendered: dict[str, np.ndarray], frame: int) -> Figure:
     """Range-image labels of one frame (the paper's Fig. 4): the range image, then each variant's
     semantic labels over it (grey: ignore, outside a baseline's camera view)."""
     fig, axes = plt.subplots(len(rendered) + 1, 1, figsize=(14, 1.2 * (len(rendered) + 1) + 0.6), dpi=110)
@@ -148,12 +157,10 @@ def label_overlays(range_image: np.ndarray, rendered: dict[str, np.ndarray], fra
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
-def size_vs_distance(sizes: pd.DataFrame, path: str | Path, bin_m: float = 10.0) -> None:
+def size_vs_distance(sizes: pd.DataFrame, bin_m: float = 10.0) -> Figure:
     """Boxplots of instance height and width in the range image (px) against distance (the
     paper's Fig. 8); sizes has columns distance_m, height_px, width_px."""
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), dpi=110)
@@ -167,6 +174,4 @@ def size_vs_distance(sizes: pd.DataFrame, path: str | Path, bin_m: float = 10.0)
         ax.set_ylabel(column.replace("_px", " (px)"))
     fig.suptitle("XD-MAP instances in the range image: size against distance")
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    return fig

@@ -109,8 +109,11 @@ def save_png(path: str | Path, image: np.ndarray) -> None:
 
 
 def load_png(path: str | Path) -> np.ndarray:
-    """Inverse of :func:`save_png`; raises OSError naming the file when it cannot be decoded."""
+    """Inverse of :func:`save_png`: [H,W] grey, [H,W,3] RGB or [H,W,4] RGBA (OpenCV reads BGR(A));
+    raises OSError naming the file when it cannot be decoded."""
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise OSError(f"{path}: not a readable PNG image")
-    return image[..., ::-1].copy() if image.ndim == 3 else image
+    if image.ndim == 3:
+        return image[..., [2, 1, 0, 3][: image.shape[2]]].copy()
+    return image

@@ -38,6 +38,10 @@ def class_name(label: int) -> str:
     return CLASSES[label][0]
 
 
+CLASS_IDS = {class_name(c): c for c in OBJECT_CLASSES}
+"""name -> id of the three object classes (the targets of a detector's class_map)."""
+
+
 def kind_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per kind index (order of KIND_NAMES): semantic [K] uint8, reflectivity [K] float32, albedo [K,3] uint8."""
     semantic = np.array([v[0] for v in KINDS.values()], dtype=np.uint8)

@@ -12,11 +12,15 @@ slerp). Mapping, labels and the LiDAR odometry all use this one function.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from xdmap.geometry import se3
+
+if TYPE_CHECKING:
+    from xdmap.drive import RawDrive
 
 
 def scale_motion(rel: np.ndarray, s: float | np.ndarray) -> np.ndarray:
@@ -93,6 +97,15 @@ def compensate(xyz: np.ndarray, t: np.ndarray, t_ref: float, track: PoseTrack,
     T_ref_point = se3.compose(se3.inverse(T_world_lidar[0]), T_world_lidar[1:])  # [G,4,4]
     R, p = T_ref_point[inverse, :3, :3], T_ref_point[inverse, :3, 3]
     return np.einsum("nij,nj->ni", R, xyz) + p
+
+
+def scan_at_reference(drive: "RawDrive", frame: int, track: PoseTrack, mc: bool = True) -> np.ndarray:
+    """[N,3] float64 points of a frame's raw scan in the LiDAR frame of its trigger time: deskewed
+    with the track (mc, motion compensation on) or as measured (off)."""
+    scan = drive.scan(frame)
+    if mc:
+        return compensate(scan.xyz, scan.t, drive.trigger_time(frame), track, drive.meta.T_vehicle_lidar)
+    return scan.xyz.astype(np.float64)
 
 
 def constant_velocity_track(t_ref: float, rel: np.ndarray, dt: float, margin_s: float) -> PoseTrack:

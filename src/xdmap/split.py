@@ -2,8 +2,11 @@
 
 A frame whose reference position (its estimated pose) lies in a test area is test; one
 outside but within buffer_m of a test area of its city is buffer (unused); the rest is
-train. The split is checked, not trusted: no train frame may lie within the minimum
-distance of a test frame of the same city, and neither train nor test may be empty.
+train. A frame's split depends only on its own position and the test areas, so each
+sequence is split alone (:func:`split_sequence`, one job per sequence). The split is then
+checked over every sequence together, not trusted (:func:`check_split`, one global job): no
+train frame may lie within the minimum distance of a test frame of the same city, and
+neither train nor test may be empty.
 """
 
 from __future__ import annotations
@@ -16,13 +19,12 @@ import pandas as pd
 from matplotlib.path import Path as Polygon
 from scipy.spatial import cKDTree
 
+from xdmap import artifacts
+from xdmap.variants import sampled_frames
+
 log = logging.getLogger(__name__)
 
 TRAIN, TEST, BUFFER = "train", "test", "buffer"
-SPLIT_COLUMNS = {"sequence": "string", "city": "string", "frame": "int64", "t": "float64", "x": "float64", "y": "float64",
-                 "split": "string", "area": "string", "evaluate": "bool"}
-"""split.parquet: one row per frame of every sequence; x, y: estimated reference position (m); area: the test area a test or buffer
-frame belongs to ("" for train); evaluate: the test frames that are scored (every n-th)."""
 
 
 class SplitError(ValueError):
@@ -51,8 +53,9 @@ class TestArea:
         return np.where(Polygon(self.polygon).contains_points(xy), 0.0, d)
 
 
-def areas_from_config(split_cfg: dict) -> list[TestArea]:
-    return [TestArea(a["name"], a["city"], np.asarray(a["polygon"], dtype=np.float64)) for a in split_cfg["test_areas"]]
+def areas_from_config(test_areas: list[dict]) -> list[TestArea]:
+    """The validated ``split.test_areas`` config entries (all, or a city's)."""
+    return [TestArea(a["name"], a["city"], np.asarray(a["polygon"], dtype=np.float64)) for a in test_areas]
 
 
 def assign(xy: np.ndarray, city: str, areas: list[TestArea], buffer_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -70,32 +73,43 @@ def assign(xy: np.ndarray, city: str, areas: list[TestArea], buffer_m: float) ->
     return split, area
 
 
-def split_frames(poses: dict[str, tuple[str, pd.DataFrame]], areas: list[TestArea], buffer_m: float,
-                 eval_every: int) -> pd.DataFrame:
-    """The split table of all sequences: poses maps sequence -> (city, poses table with frame, t, x, y)."""
-    parts = []
-    for seq, (city, table) in poses.items():
-        xy = table[["x", "y"]].to_numpy(np.float64)
-        split, area = assign(xy, city, areas, buffer_m)
-        is_test = split == TEST
-        evaluate = np.zeros(len(xy), bool)
-        evaluate[np.flatnonzero(is_test)[::eval_every]] = True
-        parts.append(pd.DataFrame({"sequence": seq, "frame": table["frame"].to_numpy(np.int64),
-                                   "t": table["t"].to_numpy(np.float64), "x": xy[:, 0], "y": xy[:, 1],
-                                   "split": split, "area": area, "evaluate": evaluate, "city": city}))
-    return pd.concat(parts, ignore_index=True)[list(SPLIT_COLUMNS)].astype(SPLIT_COLUMNS)
+def split_sequence(sequence: str, city: str, poses: pd.DataFrame, areas: list[TestArea], buffer_m: float,
+                   eval_every: int) -> pd.DataFrame:
+    """The split of one sequence (artifacts.SPLIT rows) from its poses (frame, t, x, y)."""
+    xy = poses[["x", "y"]].to_numpy(np.float64)
+    split, area = assign(xy, city, areas, buffer_m)
+    evaluate = np.zeros(len(xy), bool)
+    evaluate[np.flatnonzero(split == TEST)[::eval_every]] = True
+    table = pd.DataFrame({"sequence": sequence, "city": city, "frame": poses["frame"].to_numpy(np.int64),
+                          "t": poses["t"].to_numpy(np.float64), "x": xy[:, 0], "y": xy[:, 1],
+                          "split": split, "area": area, "evaluate": evaluate})
+    counts = table["split"].value_counts().to_dict()
+    log.info("split %s (city %s): %s; %d test frames evaluated", sequence, city, counts, int(evaluate.sum()))
+    return artifacts.SPLIT.conform(table)
 
 
-def check_split(table: pd.DataFrame, min_distance_m: float) -> dict[str, int]:
-    """Raise SplitError on leakage or an empty split; return the frame count per split."""
+def frames_used(split: pd.DataFrame, frame_rate_hz: float, rate_hz: float) -> list[int]:
+    """The frames of one sequence's split that a model sees: its training frames sampled at
+    rate_hz (:func:`xdmap.variants.sampled_frames`) and every evaluated test frame, sorted."""
+    train = sampled_frames(split.loc[split["split"] == TRAIN, "frame"], frame_rate_hz, rate_hz)
+    return sorted(set(train) | set(split.loc[split["evaluate"], "frame"].astype(int)))
+
+
+def check_split(splits: dict[str, pd.DataFrame], min_distance_m: float) -> dict:
+    """Check the splits of every sequence together (SplitError on leakage or an empty split) and
+    return the record of the check (artifacts.SPLIT_CHECK): frames per split and city."""
+    table = pd.concat(list(splits.values()), ignore_index=True)
     counts = {s: int((table["split"] == s).sum()) for s in (TRAIN, TEST, BUFFER)}
     for s in (TRAIN, TEST):
         if counts[s] == 0:
             raise SplitError(f"split: no {s} frames (counts {counts}); move or resize split.test_areas "
                              f"or split.buffer_m so that both train and test hold frames")
-    for city, part in table.groupby("city"):
+    cities = {}
+    for city, part in table.groupby("city", sort=True):
         test = part[part["split"] == TEST]
         train = part[part["split"] == TRAIN]
+        cities[str(city)] = {**{s: int((part["split"] == s).sum()) for s in (TRAIN, TEST, BUFFER)},
+                             "evaluated": int(part["evaluate"].sum())}
         if len(test) == 0 or len(train) == 0:
             continue
         d, i = cKDTree(test[["x", "y"]].to_numpy()).query(train[["x", "y"]].to_numpy(), distance_upper_bound=min_distance_m)
@@ -106,10 +120,6 @@ def check_split(table: pd.DataFrame, min_distance_m: float) -> dict[str, int]:
             raise SplitError(f"split: {int(bad.sum())} train frame(s) lie within {min_distance_m} m of a test frame in "
                              f"city {city}, e.g. {a['sequence']} frame {a['frame']} is {d[k]:.1f} m from "
                              f"{b['sequence']} frame {b['frame']} (expected >= split.buffer_m)")
-    return counts
-
-
-def log_counts(table: pd.DataFrame, counts: dict[str, int]) -> None:
-    log.info("split: %s frames; evaluated test frames: %d", counts, int(table["evaluate"].sum()))
-    for seq, part in table.groupby("sequence", sort=False):
-        log.info("  %s: %s", seq, part["split"].value_counts().to_dict())
+    log.info("split check: %s frames over %d sequences; evaluated test frames: %d", counts, len(splits),
+             int(table["evaluate"].sum()))
+    return {"min_distance_m": float(min_distance_m), "cities": cities, "sequences": list(splits)}

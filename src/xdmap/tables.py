@@ -1,12 +1,8 @@
-"""Result tables written as CSV, Markdown and (for the paper's tables) LaTeX."""
+"""Result tables as text: GitHub Markdown and (for the paper's tables) LaTeX; written by xdmap.artifacts."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pandas as pd
-
-from xdmap import io
 
 
 def _cell(value: object, digits: int) -> str:
@@ -23,13 +19,6 @@ def markdown(table: pd.DataFrame, digits: int = 3) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write(table: pd.DataFrame, csv: str | Path, md: str | Path, digits: int = 3) -> None:
-    with io.atomic_path(csv) as tmp:
-        table.to_csv(tmp, index=False)
-    with io.atomic_path(md) as tmp:
-        tmp.write_text(markdown(table, digits))
-
-
 def latex(table: pd.DataFrame, digits: int = 2, caption: str = "") -> str:
     """A booktabs tabular of the table (floats with ``digits`` decimals)."""
     cols = " ".join("l" if table[c].dtype == object else "r" for c in table.columns)
@@ -43,8 +32,3 @@ def latex(table: pd.DataFrame, digits: int = 2, caption: str = "") -> str:
         lines.append(" & ".join(_cell(v, digits).translate(escape) for v in row) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
     return "\n".join(lines) + "\n"
-
-
-def write_tex(table: pd.DataFrame, tex: str | Path, digits: int = 2, caption: str = "") -> None:
-    with io.atomic_path(tex) as tmp:
-        tmp.write_text(latex(table, digits, caption))

@@ -1,8 +1,13 @@
 # Validation of the config, wildcard constraints and input functions; no rules.
+from xdmap import workflow as targets
 from xdmap.config import validate_config
-from xdmap.workflow import final_targets_for
 
 validate_config(config, source="config")
+# params compare key order too: sorted, a reordered config reruns nothing
+targets.sort_keys(config)
+
+# every rule runs in the one pinned environment (`--sdm conda`); envs/requirements.txt pins it
+ENV = "../../envs/xdmap.yaml"
 
 
 wildcard_constraints:
@@ -12,28 +17,21 @@ wildcard_constraints:
     mc="mc|nomc",
 
 
-# the label figures: the first sequence, XD-MAP first, then the baselines that are rendered
-FIGURE_SEQUENCE = list(config["sequences"])[0]
-FIGURE_VARIANTS = [
-    v
-    for v in ("xdmap_r50_f10_mc", "b1_r50_f10_mc", "b2_r50_f10_mc")
-    if v in config["labels"]["variants"]
-]
-
-
 def final_targets():
-    return final_targets_for(config)
+    return targets.final_targets(config)
+
+
+def city_name_of(wildcards):
+    return config["sequences"][wildcards.seq]["city"]
 
 
 def city_of(wildcards):
-    return f"results/cities/{config['sequences'][wildcards.seq]['city']}"
+    return f"results/cities/{city_name_of(wildcards)}"
 
 
 def drives_in_city(wildcards):
     return [
-        f"results/drives/{s}"
-        for s, spec in config["sequences"].items()
-        if spec["city"] == wildcards.city
+        f"results/drives/{s}" for s in targets.sequences_in_city(config, wildcards.city)
     ]
 
 
@@ -47,5 +45,9 @@ def sequence_spec(wildcards):
     return config["sequences"][wildcards.seq]
 
 
-def city_spec_of_sequence(wildcards):
-    return config["cities"][config["sequences"][wildcards.seq]["city"]]
+def test_areas_of_city(wildcards):
+    return targets.test_areas(config, wildcards.city)
+
+
+def test_areas_of_sequence(wildcards):
+    return targets.test_areas(config, city_name_of(wildcards))

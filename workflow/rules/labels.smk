@@ -1,5 +1,5 @@
-# Stage 4: pseudo labels for every variant of the experiment matrix (DESIGN sections 5 and 7)
-# and their quality against the truth.
+# Stage 4: pseudo labels for every variant of the experiment matrix (DESIGN sections 5 and 7),
+# their quality against the truth, their exports, the label figures and the network inputs.
 
 
 rule render_labels:
@@ -8,7 +8,7 @@ rule render_labels:
         map="results/{seq}/map.parquet",
         detections="results/{seq}/detections.parquet",
         poses="results/{seq}/poses.parquet",
-        split="results/split.parquet",
+        split="results/{seq}/split.parquet",
     output:
         "results/labels/{variant}/{seq}/labels.npz",
     log:
@@ -16,8 +16,7 @@ rule render_labels:
     benchmark:
         "results/benchmarks/render_labels/{variant}/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
+        ENV
     resources:
         mem_mb=4000,
         runtime=120,
@@ -39,8 +38,7 @@ rule label_quality:
     benchmark:
         "results/benchmarks/label_quality/{variant}/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
+        ENV
     resources:
         mem_mb=4000,
         runtime=120,
@@ -69,14 +67,7 @@ rule label_table:
     benchmark:
         "results/benchmarks/label_table.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=5,
-    params:
-        variants=config["labels"]["variants"],
-        sequences=list(config["sequences"]),
+        ENV
     script:
         "../scripts/label_table.py"
 
@@ -92,22 +83,20 @@ rule export_labels:
     benchmark:
         "results/benchmarks/export_labels/{variant}/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
+        ENV
     script:
         "../scripts/export_labels.py"
 
 
 rule label_figures:
     input:
-        drive=f"results/drives/{FIGURE_SEQUENCE}",
-        poses=f"results/{FIGURE_SEQUENCE}/poses.parquet",
-        labels=[
-            f"results/labels/{v}/{FIGURE_SEQUENCE}/labels.npz" for v in FIGURE_VARIANTS
-        ],
+        drive=f"results/drives/{targets.figure_sequence(config)}",
+        poses=f"results/{targets.figure_sequence(config)}/poses.parquet",
+        labels=expand(
+            "results/labels/{variant}/{seq}/labels.npz",
+            variant=targets.figure_variants(config),
+            seq=targets.figure_sequence(config),
+        ),
     output:
         overlay=report(
             "results/figures/label_overlays.png",
@@ -124,13 +113,7 @@ rule label_figures:
     benchmark:
         "results/benchmarks/label_figures.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=10,
-    params:
-        variants=FIGURE_VARIANTS,
+        ENV
     script:
         "../scripts/label_figures.py"
 
@@ -139,7 +122,7 @@ rule network_inputs:
     input:
         drive="results/drives/{seq}",
         poses="results/{seq}/poses.parquet",
-        split="results/split.parquet",
+        split="results/{seq}/split.parquet",
     output:
         "results/inputs/{mc}/{seq}/inputs.npz",
     log:
@@ -147,8 +130,7 @@ rule network_inputs:
     benchmark:
         "results/benchmarks/network_inputs/{mc}/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
+        ENV
     resources:
         mem_mb=4000,
         runtime=60,

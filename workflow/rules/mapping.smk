@@ -7,7 +7,6 @@ rule fit_map:
         drive="results/drives/{seq}",
         detections="results/{seq}/detections.parquet",
         poses="results/{seq}/poses.parquet",
-        split="results/split.parquet",
     output:
         map="results/{seq}/map.parquet",
         rejected="results/{seq}/map_rejected.parquet",
@@ -17,8 +16,7 @@ rule fit_map:
     benchmark:
         "results/benchmarks/fit_map/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
+        ENV
     resources:
         mem_mb=4000,
         runtime=120,
@@ -42,11 +40,7 @@ rule map_quality:
     benchmark:
         "results/benchmarks/map_quality/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
+        ENV
     params:
         evaluation=config["evaluation"],
     script:
@@ -73,11 +67,7 @@ rule map_table:
     benchmark:
         "results/benchmarks/map_table.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=5,
+        ENV
     script:
         "../scripts/map_table.py"
 
@@ -86,7 +76,7 @@ rule table1:
     input:
         poses=expand("results/{seq}/poses.parquet", seq=config["sequences"]),
         maps=expand("results/{seq}/map.parquet", seq=config["sequences"]),
-        split="results/split.parquet",
+        splits=expand("results/{seq}/split.parquet", seq=config["sequences"]),
     output:
         csv=report(
             "results/tables/table1.csv",
@@ -100,13 +90,7 @@ rule table1:
     benchmark:
         "results/benchmarks/table1.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=5,
-    params:
-        sequences=list(config["sequences"]),
+        ENV
     script:
         "../scripts/table1.py"
 
@@ -130,11 +114,7 @@ rule reproject:
     benchmark:
         "results/benchmarks/reproject/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
+        ENV
     params:
         evaluation=config["evaluation"],
     script:
@@ -156,10 +136,6 @@ rule reprojection_table:
     benchmark:
         "results/benchmarks/reprojection_table.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=5,
+        ENV
     script:
         "../scripts/reprojection_table.py"

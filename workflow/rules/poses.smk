@@ -1,5 +1,5 @@
 # Stage 2: camera detections, estimated poses with their quality, and the geographic split
-# (DESIGN sections 2-6). Every later rule takes results/split.parquet as an input.
+# (DESIGN sections 2-6): split per sequence from its own poses, checked over all sequences.
 
 
 rule detect:
@@ -12,8 +12,7 @@ rule detect:
     benchmark:
         "results/benchmarks/detect/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
+        ENV
     resources:
         mem_mb=4000,
         runtime=120,
@@ -34,8 +33,7 @@ rule estimate_poses:
     benchmark:
         "results/benchmarks/estimate_poses/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
+        ENV
     resources:
         mem_mb=4000,
         runtime=120,
@@ -56,11 +54,7 @@ rule pose_quality:
     benchmark:
         "results/benchmarks/pose_quality/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=10,
+        ENV
     script:
         "../scripts/pose_quality.py"
 
@@ -80,38 +74,49 @@ rule pose_table:
     benchmark:
         "results/benchmarks/pose_table.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=500,
-        runtime=5,
+        ENV
     script:
         "../scripts/pose_table.py"
 
 
 rule split:
     input:
-        poses=expand("results/{seq}/poses.parquet", seq=config["sequences"]),
+        poses="results/{seq}/poses.parquet",
     output:
-        split="results/split.parquet",
+        "results/{seq}/split.parquet",
+    log:
+        "results/logs/split/{seq}.log",
+    benchmark:
+        "results/benchmarks/split/{seq}.tsv"
+    conda:
+        ENV
+    params:
+        city=city_name_of,
+        test_areas=test_areas_of_sequence,
+        buffer_m=config["split"]["buffer_m"],
+        eval_every=config["split"]["eval_every"],
+    script:
+        "../scripts/split.py"
+
+
+rule split_check:
+    input:
+        splits=expand("results/{seq}/split.parquet", seq=config["sequences"]),
+    output:
+        check="results/split_check.json",
         figure=report(
             "results/figures/split.png",
             caption="../report/split.rst",
             category="Split",
         ),
     log:
-        "results/logs/split.log",
+        "results/logs/split_check.log",
     benchmark:
-        "results/benchmarks/split.tsv"
+        "results/benchmarks/split_check.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=1000,
-        runtime=5,
+        ENV
     params:
-        split=config["split"],
-        sequences=list(config["sequences"]),
-        cities={seq: spec["city"] for seq, spec in config["sequences"].items()},
+        test_areas=config["split"]["test_areas"],
+        buffer_m=config["split"]["buffer_m"],
     script:
-        "../scripts/split.py"
+        "../scripts/split_check.py"

@@ -9,11 +9,7 @@ rule effective_config:
     benchmark:
         "results/benchmarks/effective_config.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=200,
-        runtime=5,
+        ENV
     params:
         config=config,
     script:
@@ -28,11 +24,7 @@ rule build_city:
     benchmark:
         "results/benchmarks/build_city/{city}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
+        ENV
     params:
         city=city_spec,
         seed=config["seed"],
@@ -50,14 +42,12 @@ rule simulate_drive:
     benchmark:
         "results/benchmarks/simulate_drive/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
+        ENV
     resources:
         mem_mb=4000,
         runtime=240,
     params:
         sequence=sequence_spec,
-        city=city_spec_of_sequence,
         sensors=config["sensors"],
         seed=config["seed"],
     script:
@@ -74,11 +64,7 @@ rule check_drive:
     benchmark:
         "results/benchmarks/check_drive/{seq}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
+        ENV
     script:
         "../scripts/check_drive.py"
 
@@ -98,13 +84,8 @@ rule plot_city:
     benchmark:
         "results/benchmarks/plot_city/{city}.tsv"
     conda:
-        "../../envs/xdmap.yaml"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=10,
+        ENV
     params:
-        city=city_spec,
-        test_areas=config["split"]["test_areas"],
+        test_areas=test_areas_of_city,
     script:
         "../scripts/plot_city.py"

@@ -1,7 +1,7 @@
 """Save the validated configuration, defaults filled in, beside the results it produces."""
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
-from xdmap import io, logs
+from xdmap import artifacts, logs
 
 logs.to_file(snakemake.log[0])
-io.save_yaml(snakemake.output[0], dict(snakemake.params.config))
+artifacts.save_config(snakemake.output[0], snakemake.params.config)

@@ -1,18 +1,16 @@
 """Fit the semantic parametric map of one sequence: one primitive per object, plus a PLY mesh."""
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
-from xdmap import io, logs
-from xdmap.detect.base import load_detections
+from xdmap import artifacts, logs
 from xdmap.drive import RawDrive
 from xdmap.mapping.build import MapParams, build_map
 from xdmap.mapping.export import save_ply
-from xdmap.poses.estimate import load_poses
 
 logs.to_file(snakemake.log[0])
 drive = RawDrive.open(snakemake.input.drive)
-_, track = load_poses(snakemake.input.poses)
-table, rejected = build_map(drive, load_detections(snakemake.input.detections), track,
+table, rejected = build_map(drive, artifacts.DETECTIONS.load(snakemake.input.detections),
+                            artifacts.load_poses(snakemake.input.poses).track,
                             MapParams.from_config(snakemake.params.mapping))
-io.save_parquet(snakemake.output.rejected, rejected)
+artifacts.REJECTED.save(snakemake.output.rejected, rejected, sequence=drive.meta.sequence)
 save_ply(snakemake.output.ply, table)
-io.save_parquet(snakemake.output.map, table)
+artifacts.MAP.save(snakemake.output.map, table, sequence=drive.meta.sequence)

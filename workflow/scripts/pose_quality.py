@@ -1,14 +1,11 @@
 """Pose quality of one sequence against the synthetic drive's truth (an evaluation rule)."""
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
-import json
-import logging
-
-from xdmap import io, logs
+from xdmap import artifacts, logs
+from xdmap.drive import RawDrive
 from xdmap.poses.quality import sequence_quality
 
 logs.to_file(snakemake.log[0])
-quality = sequence_quality(snakemake.input.drive, snakemake.input.poses)
-logging.getLogger("pose_quality").info("%s", quality)
-with io.atomic_path(snakemake.output[0]) as tmp:
-    tmp.write_text(json.dumps(quality, indent=2))
+drive = RawDrive.open(snakemake.input.drive)
+quality = sequence_quality(drive, artifacts.load_poses(snakemake.input.poses).table)
+artifacts.POSE_QUALITY.save(snakemake.output[0], quality, sequence=drive.meta.sequence)

@@ -1,16 +1,14 @@
 """Drive one sequence through its city and write the raw drive (validated, atomic)."""
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
-from xdmap import logs
-from xdmap.sim.city import City, CityParams
+from xdmap import artifacts, logs
 from xdmap.sim.drive import Rig, simulate_sequence
 
 logs.to_file(snakemake.log[0])
 seq = snakemake.params.sequence
-city = City.load(snakemake.input.city, seq["city"], CityParams.from_config(snakemake.params.city))
 simulate_sequence(
     sequence=snakemake.wildcards.seq,
-    city=city,
+    city=artifacts.load_city(snakemake.input.city),
     route=[tuple(junction) for junction in seq["route"]],
     speed_mps=seq["speed_mps"],
     rig=Rig.from_config(snakemake.params.sensors),

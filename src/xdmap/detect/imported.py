@@ -16,21 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from xdmap import io
-from xdmap.detect.base import Detection, DetectionError, register
-from xdmap.detect.mask2former import CLASS_IDS, normalise
-from xdmap.drive import RawDrive
+from xdmap.detect import classnames
+from xdmap.detect.base import Detection, DetectionError
+from xdmap.formats.coco_panoptic import rgb_to_id
 
 log = logging.getLogger(__name__)
-
-
-def rgb_to_id(rgb: np.ndarray) -> np.ndarray:
-    rgb = rgb.astype(np.int64)
-    return rgb[..., 0] + 256 * rgb[..., 1] + 256 * 256 * rgb[..., 2]
-
-
-def id_to_rgb(ids: np.ndarray) -> np.ndarray:
-    ids = np.asarray(ids, dtype=np.int64)
-    return np.stack([ids % 256, ids // 256 % 256, ids // 65536 % 256], axis=-1).astype(np.uint8)
 
 
 class ImportedDetector:
@@ -46,12 +36,8 @@ class ImportedDetector:
         for key in ("annotations", "categories"):
             if not isinstance(data.get(key), list):
                 raise DetectionError(f"{self.json_path}: field '{key}': expected a list")
-        wanted = {normalise(k): v for k, v in class_map.items()}
-        unknown = sorted({v for v in wanted.values() if v not in CLASS_IDS})
-        if unknown:
-            raise DetectionError(f"detector.imported.class_map: unknown class(es) {unknown} (expected one of: {', '.join(CLASS_IDS)})")
-        self.category = {int(c["id"]): CLASS_IDS[wanted[normalise(c["name"])]]
-                         for c in data["categories"] if normalise(c["name"]) in wanted}
+        resolved = classnames.resolve(class_map, "detector.imported.class_map")
+        self.category = classnames.map_names({c["id"]: c["name"] for c in data["categories"]}, resolved)
         if not self.category:
             names = ", ".join(sorted(str(c.get("name")) for c in data["categories"])[:40])
             raise DetectionError(f"{self.json_path}: field 'categories': no category maps to pole, traffic_light or "
@@ -63,7 +49,7 @@ class ImportedDetector:
                 raise DetectionError(f"{self.json_path}: field 'annotations[{k}].file_name': expected a frame "
                                      f"number as the file stem (e.g. 000012.png), found {ann.get('file_name')!r}")
             self.by_frame[int(stem)] = ann
-        self.skipped = {"unmapped_category": 0, "no_pixels": 0}
+        self.counts = {"unmapped_category": 0, "no_pixels": 0}
 
     def detect(self, frame: int, image: np.ndarray) -> list[Detection]:
         ann = self.by_frame.get(frame)
@@ -84,22 +70,21 @@ class ImportedDetector:
         for seg in ann.get("segments_info", []):
             label = self.category.get(int(seg["category_id"]))
             if label is None:
-                self.skipped["unmapped_category"] += 1
+                self.counts["unmapped_category"] += 1
                 continue
             mask = ids == int(seg["id"])
             if not mask.any():
-                self.skipped["no_pixels"] += 1
+                self.counts["no_pixels"] += 1
                 log.warning("%s: segment %s has no pixels in the PNG; skipped", png, seg["id"])
                 continue
             out.append(Detection(label, float(seg.get("score", 1.0)), mask))
         return out
 
 
-@register("imported")
-def _factory(section: dict, drive: RawDrive, seed: int) -> ImportedDetector:
+def from_config(section: dict, sequence: str, image_shape: tuple[int, int]) -> ImportedDetector:
+    """From the validated ``detector`` config section, for one sequence's camera of ``image_shape`` (H, W)."""
     cfg = section["imported"]
     if cfg["json"] is None or cfg["png_dir"] is None:
         raise DetectionError("config: detector.imported.json and png_dir: expected paths (with {seq}), found none")
-    seq = drive.meta.sequence
-    return ImportedDetector(cfg["json"].format(seq=seq), cfg["png_dir"].format(seq=seq), cfg["class_map"],
-                            (drive.meta.camera.height, drive.meta.camera.width))
+    return ImportedDetector(cfg["json"].format(seq=sequence), cfg["png_dir"].format(seq=sequence), cfg["class_map"],
+                            image_shape)

@@ -10,14 +10,13 @@ Mapillary Vistas names of poles, traffic lights and traffic-sign fronts and back
 from __future__ import annotations
 
 import logging
-import re
 from pathlib import Path
 
 import numpy as np
 
 from xdmap import labels
-from xdmap.detect.base import Detection, DetectionError, register
-from xdmap.drive import RawDrive
+from xdmap.detect import classnames
+from xdmap.detect.base import Detection, DetectionError
 
 log = logging.getLogger(__name__)
 
@@ -32,27 +31,15 @@ MAPILLARY_CLASS_MAP = {
     "traffic sign (front)": "traffic_sign", "traffic sign (back)": "traffic_sign",
     "traffic sign": "traffic_sign", "traffic sign frame": "traffic_sign",
 }
-CLASS_IDS = {labels.class_name(c): c for c in labels.OBJECT_CLASSES}
-
-
-def normalise(name: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "", name.lower())
-
-
 def map_labels(id2label: dict[int, str], class_map: dict[str, str], checkpoint: str) -> dict[int, int]:
     """Checkpoint label id -> our class id; raises DetectionError if none of our classes is found."""
-    wanted = {normalise(k): v for k, v in class_map.items()}
-    unknown = sorted({v for v in wanted.values() if v not in CLASS_IDS})
-    if unknown:
-        raise DetectionError(f"detector.mask2former.class_map: unknown class(es) {unknown} "
-                             f"(expected one of: {', '.join(CLASS_IDS)})")
-    mapping = {int(i): CLASS_IDS[wanted[normalise(name)]] for i, name in id2label.items() if normalise(name) in wanted}
+    mapping = classnames.map_names(id2label, classnames.resolve(class_map, "detector.mask2former.class_map"))
     found = {labels.class_name(c) for c in mapping.values()}
     if not mapping:
         names = ", ".join(sorted(map(str, id2label.values()))[:40])
         raise DetectionError(f"{checkpoint}: field 'id2label': no label maps to pole, traffic_light or traffic_sign "
                              f"through detector.mask2former.class_map (checkpoint labels: {names})")
-    missing = sorted(set(CLASS_IDS) - found)
+    missing = sorted(set(labels.CLASS_IDS) - found)
     if missing:
         log.warning("%s: no checkpoint label maps to %s; those classes will never be detected", checkpoint, missing)
     log.info("%s: %d checkpoint labels map to our classes: %s", checkpoint, len(mapping),
@@ -78,6 +65,7 @@ class Mask2FormerDetector:
         self.mapping = map_labels(self.model.config.id2label, class_map, str(path))
         self.device, self.score_threshold, self.mask_threshold = device, score_threshold, mask_threshold
         self.torch = torch
+        self.counts = {"unmapped_label": 0, "no_pixels": 0}
 
     def detect(self, frame: int, image: np.ndarray) -> list[Detection]:
         inputs = self.processor(images=image, return_tensors="pt").to(self.device)
@@ -90,15 +78,19 @@ class Mask2FormerDetector:
         out = []
         for info in result["segments_info"]:
             label = self.mapping.get(int(info["label_id"]))
+            if label is None:
+                self.counts["unmapped_label"] += 1
+                continue
             mask = segmentation == info["id"]
-            if label is None or not mask.any():
+            if not mask.any():
+                self.counts["no_pixels"] += 1
                 continue
             out.append(Detection(label, float(np.clip(info["score"], 0.0, 1.0)), mask))
         return out
 
 
-@register("mask2former")
-def _factory(section: dict, drive: RawDrive, seed: int) -> Mask2FormerDetector:
+def from_config(section: dict) -> Mask2FormerDetector:
+    """From the validated ``detector`` config section."""
     cfg = section["mask2former"]
     if cfg["checkpoint"] is None:
         raise DetectionError("config: detector.mask2former.checkpoint: expected the path of a local checkpoint "

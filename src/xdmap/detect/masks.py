@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pandas as pd
 from pycocotools import mask as coco_mask
 
 
@@ -16,6 +17,11 @@ def encode(mask: np.ndarray) -> str:
 def decode(counts: str, height: int, width: int) -> np.ndarray:
     """[H,W] bool mask from COCO compressed RLE counts."""
     return coco_mask.decode({"size": [int(height), int(width)], "counts": counts.encode("ascii")}).astype(bool)
+
+
+def mask_of(row: pd.Series) -> np.ndarray:
+    """[H,W] bool mask of one detections row (its rle, height and width)."""
+    return decode(row["rle"], row["height"], row["width"])
 
 
 def bbox(mask: np.ndarray) -> tuple[float, float, float, float]:

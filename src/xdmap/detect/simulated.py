@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from xdmap import labels, seeding
-from xdmap.detect.base import Detection, register
+from xdmap.detect.base import Detection
 from xdmap.drive import RawDrive
 
 log = logging.getLogger(__name__)
@@ -64,7 +64,7 @@ class SimulatedDetector:
         self.instance = np.arange(n, dtype=np.int64)
         is_class = objects["label"].to_numpy() != labels.BACKGROUND
         self.instance[objects["id"].to_numpy()[is_class]] = objects["instance"].to_numpy()[is_class]
-        self.stats = {"true": 0, "missed_small": 0, "missed_border": 0, "confused": 0, "false_positive": 0,
+        self.counts = {"true": 0, "missed_small": 0, "missed_border": 0, "confused": 0, "false_positive": 0,
                       "too_small_after_noise": 0}
 
     def detect(self, frame: int, image: np.ndarray) -> list[Detection]:
@@ -84,22 +84,22 @@ class SimulatedDetector:
                 label, false_positive = int(self.look_alike[obj]), True
             area = int(mask.sum())
             if not false_positive and rng.random() >= (1 - e.miss_rate) * area**2 / (area**2 + e.half_area_px**2):
-                self.stats["missed_small"] += 1
+                self.counts["missed_small"] += 1
                 continue
             at_border = _touches_border(mask)
             if at_border and rng.random() < e.border_miss_rate:
-                self.stats["missed_border"] += 1
+                self.counts["missed_border"] += 1
                 continue
             mask = _wobble(mask, e.boundary_px, rng)
             if at_border:
                 mask = _truncate(mask, e.border_px)
             if mask.sum() < e.min_area_px:
-                self.stats["too_small_after_noise"] += 1
+                self.counts["too_small_after_noise"] += 1
                 continue
             if not false_positive and rng.random() < e.confusion_rate:
                 label = int(rng.choice([c for c in labels.OBJECT_CLASSES if c != label]))
-                self.stats["confused"] += 1
-            self.stats["false_positive" if false_positive else "true"] += 1
+                self.counts["confused"] += 1
+            self.counts["false_positive" if false_positive else "true"] += 1
             score = rng.uniform(0.3, 0.75) if false_positive else rng.uniform(0.6, 1.0)
             out.append(Detection(label, float(score), mask))
         return out
@@ -136,8 +136,8 @@ def _wobble(mask: np.ndarray, sigma_px: float, rng: np.random.Generator) -> np.n
     return out
 
 
-@register("simulated")
-def _factory(section: dict, drive: RawDrive, seed: int) -> SimulatedDetector:
+def from_config(section: dict, drive: RawDrive, seed: int) -> SimulatedDetector:
+    """From the validated ``detector`` config section, for one synthetic drive."""
     if not drive.has_truth:
         raise ValueError(f"{drive.path}: the simulated detector needs a synthetic drive with truth/ "
                          "(use detector.kind mask2former or imported for real drives)")

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
 from xdmap.geometry.spherical import SphericalLidar
 
@@ -118,6 +119,11 @@ class DriveMeta:
     camera: PinholeCamera
     lidar: SphericalLidar
     synthetic: bool
+
+    @property
+    def T_camera_lidar(self) -> np.ndarray:
+        """[4,4] LiDAR frame -> camera frame, from the rig."""
+        return se3.compose(se3.inverse(self.T_vehicle_camera), self.T_vehicle_lidar)
 
     def to_yaml(self) -> dict:
         return {

@@ -48,6 +48,10 @@ class RawDrive:
         except KeyError:
             raise KeyError(f"{self.path}: frame {frame} is not in frames.parquet") from None
 
+    def trigger_time(self, frame: int) -> float:
+        """Trigger time (s) of a frame: its scan's reference time and its image's exposure."""
+        return float(self.frames["t"].iat[self._row(frame)])
+
     # ------------------------------------------------------------------ sensor data
 
     def scan(self, frame: int) -> Scan:

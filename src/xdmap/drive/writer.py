@@ -13,6 +13,7 @@ import pandas as pd
 from xdmap import io
 from xdmap.drive import format as fmt
 from xdmap.drive.validate import validate_drive
+from xdmap.formats import semantickitti
 from xdmap.geometry import se3
 
 
@@ -54,9 +55,10 @@ class DriveWriter:
     def add_truth_frame(self, frame: int, semantic: np.ndarray, instance: np.ndarray, obj: np.ndarray,
                         camera_ids: np.ndarray) -> None:
         io.save_npz(self.root / fmt.truth_points_file(frame), semantic=semantic, instance=instance, object=obj)
-        if len(instance) and int(instance.max()) > 0xFFFF:
-            raise ValueError(f"frame {frame}: instance id {int(instance.max())} does not fit the 16 bits of a SemanticKITTI label")
-        label = (instance.astype(np.uint32) << 16) | semantic.astype(np.uint32)
+        try:
+            label = semantickitti.pack_label(semantic, instance)
+        except ValueError as err:
+            raise ValueError(f"{fmt.truth_label_file(frame)}: {err}") from err
         with io.atomic_path(self.root / fmt.truth_label_file(frame)) as tmp:
             label.astype("<u4").tofile(tmp)
         io.save_png(self.root / fmt.truth_camera_ids_file(frame), camera_ids.astype(np.uint16))

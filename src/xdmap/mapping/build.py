@@ -3,8 +3,9 @@
     observations = per detection: gated LiDAR points and outline rays, world frame
     elements      = association of detections across frames (class-consistent, min count)
     fits          = one cylinder or shaped plate per element, least squares over points + rays
-    signs         = facing from their post (the plate is mounted in front of it)
-    table         = map.parquet rows; rejected candidates with their reason
+    signs         = facing from their post, mapped or seen in the scans (xdmap.mapping.facing)
+    table         = map.parquet rows (artifacts.MAP); rejected candidates with their reason
+                    (artifacts.REJECTED)
 """
 
 from __future__ import annotations
@@ -16,35 +17,15 @@ from dataclasses import dataclass, fields
 import numpy as np
 import pandas as pd
 
-from xdmap import labels
+from xdmap import artifacts, labels
 from xdmap.drive import RawDrive
 from xdmap.mapping.associate import CYLINDER_CLASSES, AssociationParams, associate
-from xdmap.mapping.fit import PLATE_SHAPES, Evidence, Fit, FitParams, fit_cylinder, fit_sign
+from xdmap.mapping.facing import FacingParams, orient_signs
+from xdmap.mapping.fit import Evidence, Fit, FitParams, fit_cylinder, fit_sign
 from xdmap.mapping.observations import GateParams, Observation, observations
 from xdmap.motion import PoseTrack
 
 log = logging.getLogger(__name__)
-
-MAP_COLUMNS = {
-    "element": "int64", "class": "uint8", "shape": "string",
-    "x": "float64", "y": "float64", "z": "float64", "radius": "float64", "height": "float64",
-    "width": "float64", "yaw": "float64", "tilt_x": "float64", "tilt_y": "float64",
-    "n_detections": "int64", "n_views": "int64", "n_points": "int64", "n_rays": "int64",
-    "rms_points_m": "float64", "rms_rays_px": "float64",
-    "sigma_x": "float64", "sigma_y": "float64", "sigma_z": "float64", "sigma_radius": "float64",
-    "sigma_height": "float64", "sigma_width": "float64", "sigma_yaw": "float64",
-    **{f"cost_{shape}": "float64" for shape in PLATE_SHAPES},
-}
-"""map.parquet, one row per element (world frame, m, rad; NaN where a shape has no such parameter):
-cylinders (poles, traffic lights): x, y, z = axis foot, radius, height (foot to top), tilt_x/y
-(m per m); plates (signs): x, y, z = centre, yaw = facing normal, width, height. Statistics:
-detections, distinct frames (views), points and outline rays used; RMS of the point residuals
-(m) and of the ray residuals (px); 1-sigma of the parameters; cost_<shape>: the robust cost of
-each plate shape (the least wins). A companion list column 'detections' holds the ids."""
-
-REJECTED_COLUMNS = {"candidate": "int64", "class": "uint8", "n_detections": "int64", "n_views": "int64",
-                    "n_points": "int64", "x": "float64", "y": "float64", "z": "float64", "reason": "string"}
-
 
 @dataclass(frozen=True)
 class MapParams:
@@ -54,7 +35,7 @@ class MapParams:
     min_points: int = 5
     min_views: int = 2
     min_detection_rate: float = 0.2
-    post_radius_m: float = 0.5
+    facing: FacingParams = FacingParams()
 
     @staticmethod
     def from_config(section: dict) -> "MapParams":
@@ -63,7 +44,7 @@ class MapParams:
 
         return MapParams(part(GateParams, "gate"), part(AssociationParams, "association"), part(FitParams, "fit"),
                          section["min_points"], section["min_views"], section["min_detection_rate"],
-                         section["post_radius_m"])
+                         part(FacingParams, "facing"))
 
 
 def evidence(obs: list[Observation]) -> Evidence:
@@ -76,7 +57,7 @@ def evidence(obs: list[Observation]) -> Evidence:
 
 def _row(element: int, label: int, fit: Fit, obs: list[Observation], ev: Evidence, costs: dict) -> dict:
     p, s = fit.params, fit.sigma
-    row = {c: np.nan for c in MAP_COLUMNS}
+    row = {c: np.nan for c in artifacts.MAP.names}
     row.update(element=element, **{"class": label}, shape=fit.shape, x=p["x"], y=p["y"], z=p["z"],
                n_detections=len(obs), n_views=len({o.frame for o in obs}), n_points=len(ev.points),
                n_rays=len(ev.rays), rms_points_m=fit.rms_points_m, rms_rays_px=fit.rms_rays_px,
@@ -127,29 +108,9 @@ def detection_rate(fit: Fit, members: list[Observation], visibility: Visibility)
     return len(frames), max(int(seen.sum()), len(frames & set(visibility.frames[seen].tolist())))
 
 
-def orient_signs(table: pd.DataFrame, cameras: dict[int, np.ndarray], post_radius_m: float) -> pd.DataFrame:
-    """Give each plate the facing of the two its plane allows: away from its post (a pole element
-    within post_radius_m behind it), else towards the mean position of the cameras that saw it."""
-    table = table.copy()
-    poles = table[table["class"] == labels.POLE]
-    for i in np.flatnonzero((table["class"] == labels.TRAFFIC_SIGN).to_numpy()):
-        sign = table.iloc[i]
-        normal = np.array([np.cos(sign["yaw"]), np.sin(sign["yaw"])])
-        centre = np.array([sign["x"], sign["y"]])
-        d = np.hypot(poles["x"] - centre[0], poles["y"] - centre[1]).to_numpy() if len(poles) else np.array([])
-        if len(d) and d.min() < post_radius_m:
-            post = poles.iloc[int(np.argmin(d))]
-            outward = centre - np.array([post["x"], post["y"]])
-        else:
-            outward = cameras[int(sign["element"])] - centre
-        if outward @ normal < 0:
-            table.iat[i, table.columns.get_loc("yaw")] = float(np.arctan2(-normal[1], -normal[0]))
-    return table
-
-
 def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
               params: MapParams = MapParams()) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(map rows as MAP_COLUMNS + detections, rejected candidates as REJECTED_COLUMNS)."""
+    """(map rows as artifacts.MAP, rejected candidates as artifacts.REJECTED)."""
     seq = drive.meta.sequence
     if len(detections) == 0:
         log.warning("%s: no detections; the map is empty", seq)
@@ -191,7 +152,7 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
         element = len(rows) + 1
         rows.append(_row(element, label, fit, members, ev, costs))
         cameras[element] = np.mean([o.origin[:2] for o in members], axis=0)
-    table = orient_signs(_table(rows), cameras, params.post_radius_m)
+    table = orient_signs(_table(rows), cameras, drive, track, params.facing)
     counts = {labels.class_name(c): int((table["class"] == c).sum()) for c in labels.OBJECT_CLASSES}
     reasons = pd.Series([r["reason"].split(" (")[0] for r in rejected]).value_counts().to_dict()
     log.info("%s: %d elements %s from %d detections in %.1f s (fitting %.1f s, %.1f ms per element); "
@@ -209,11 +170,10 @@ def _reject(candidate: int, members: list[Observation], reason: str) -> dict:
 
 
 def _table(rows: list[dict]) -> pd.DataFrame:
-    table = pd.DataFrame(rows, columns=[*MAP_COLUMNS, "detections"])
-    out = table[list(MAP_COLUMNS)].astype(MAP_COLUMNS)
-    out["detections"] = table["detections"].astype(object) if len(table) else pd.Series([], dtype=object)
-    return out
+    table = pd.DataFrame(rows, columns=artifacts.MAP.names)
+    table["facing"] = ""
+    return artifacts.MAP.conform(table) if len(table) else artifacts.MAP.empty()
 
 
 def _rejected(rows: list[dict]) -> pd.DataFrame:
-    return pd.DataFrame(rows, columns=list(REJECTED_COLUMNS)).astype(REJECTED_COLUMNS)
+    return artifacts.REJECTED.conform(pd.DataFrame(rows, columns=artifacts.REJECTED.names))

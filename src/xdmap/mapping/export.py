@@ -9,50 +9,18 @@ import open3d as o3d
 import pandas as pd
 
 from xdmap import io, labels
+from xdmap.geometry.primitives import CYLINDER, cylinder_axis, plate_corners
 
 
 EMPTY_PLY = ("ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
              "element face 0\nproperty list uchar int vertex_indices\nend_header\n")
 
 
-def plate_outline(shape: str, width: float, height: float, n: int = 32) -> np.ndarray:
-    """[K,2] outline (u across, v up) of a plate shape, counter-clockwise, centred."""
-    if shape == "rectangle":
-        return np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [width / 2, height / 2]
-    if shape == "triangle":
-        return np.array([[-width / 2, -height / 2], [width / 2, -height / 2], [0.0, height / 2]])
-    if shape == "circle":
-        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-        return np.stack([np.cos(a), np.sin(a)], axis=1) * width / 2
-    raise ValueError(f"unknown plate shape '{shape}'")
-
-
-def plate_corners(row: pd.Series) -> np.ndarray:
-    """[K,3] world outline of a plate row."""
-    uv = plate_outline(row["shape"], row["width"], row["height"])
-    across = np.array([-np.sin(row["yaw"]), np.cos(row["yaw"]), 0.0])
-    return np.array([row["x"], row["y"], row["z"]]) + uv[:, :1] * across + uv[:, 1:] * np.array([0.0, 0.0, 1.0])
-
-
-def cylinder_axis(row: pd.Series) -> tuple[np.ndarray, np.ndarray]:
-    foot = np.array([row["x"], row["y"], row["z"]])
-    top = foot + np.array([row["tilt_x"] * row["height"], row["tilt_y"] * row["height"], row["height"]])
-    return foot, top
-
-
-def cylinder_surface(row: pd.Series, n: int = 24, rings: int = 6) -> np.ndarray:
-    """[rings * n, 3] points on a cylinder row's surface: ``rings`` circles from foot to top."""
-    foot, top = cylinder_axis(row)
-    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    circle = np.stack([np.cos(a), np.sin(a), np.zeros(n)], axis=1) * row["radius"]
-    return np.vstack([foot + s * (top - foot) + circle for s in np.linspace(0, 1, rings)])
-
-
 def map_mesh(table: pd.DataFrame) -> o3d.geometry.TriangleMesh:
     mesh = o3d.geometry.TriangleMesh()
     for _, row in table.iterrows():
         colour = np.array(labels.CLASSES[int(row["class"])][1]) / 255.0
-        if row["shape"] == "cylinder":
+        if row["shape"] == CYLINDER:
             part = o3d.geometry.TriangleMesh.create_cylinder(row["radius"], row["height"], 24, 1)
             foot, top = cylinder_axis(row)
             axis = (top - foot) / np.linalg.norm(top - foot)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-PLATE_SHAPES = ("rectangle", "circle", "triangle")
+from xdmap.geometry.primitives import PLATE_SHAPES, plate_outline
 
 
 @dataclass(frozen=True)
@@ -221,7 +221,7 @@ def plate_sdf(shape: str, u: np.ndarray, v: np.ndarray, w: float, h: float) -> n
     if shape == "circle":
         return np.hypot(u, v) - w / 2
     if shape == "triangle":
-        corners = np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [0.0, h / 2]])
+        corners = plate_outline("triangle", w, h)
         p = np.stack([u, v], axis=-1)
         dist = np.full(len(u), np.inf)
         inside = np.ones(len(u), bool)

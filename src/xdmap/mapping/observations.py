@@ -21,10 +21,9 @@ import numpy as np
 import pandas as pd
 
 from xdmap.detect import masks
-from xdmap.detect.base import mask_of
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
-from xdmap.motion import PoseTrack, compensate
+from xdmap.motion import PoseTrack, scan_at_reference
 
 log = logging.getLogger(__name__)
 
@@ -73,17 +72,13 @@ def _subsample(points: np.ndarray, limit: int) -> np.ndarray:
     return points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
 
 
-def frame_observations(drive: RawDrive, frame: int, t: float, rows: pd.DataFrame, track: PoseTrack,
+def frame_observations(drive: RawDrive, frame: int, rows: pd.DataFrame, track: PoseTrack,
                        params: GateParams) -> list[Observation]:
     """Observations of the detections ``rows`` of one frame."""
     meta = drive.meta
     cam = meta.camera
-    scan = drive.scan(frame)
-    T_world_vehicle = track.at(np.array([t]))[0]
-    T_world_camera = T_world_vehicle @ meta.T_vehicle_camera
-    T_camera_lidar = se3.compose(se3.inverse(meta.T_vehicle_camera), meta.T_vehicle_lidar)
-    lidar_ref = compensate(scan.xyz, scan.t, t, track, meta.T_vehicle_lidar)
-    p_cam = se3.apply(T_camera_lidar, lidar_ref)
+    T_world_camera = track.at(np.array([drive.trigger_time(frame)]))[0] @ meta.T_vehicle_camera
+    p_cam = se3.apply(meta.T_camera_lidar, scan_at_reference(drive, frame, track))
     uv, in_front = cam.project(p_cam)
     visible = in_front & cam.in_image(uv)
     col = np.where(visible, np.rint(np.nan_to_num(uv[:, 0])), 0).astype(np.int64)
@@ -92,7 +87,7 @@ def frame_observations(drive: RawDrive, frame: int, t: float, rows: pd.DataFrame
     R = T_world_camera[:3, :3]
     out = []
     for _, det in rows.iterrows():
-        mask = mask_of(det)
+        mask = masks.mask_of(det)
         inside = visible & mask[row, col]
         idx = np.flatnonzero(inside)
         keep = depth_gate(p_cam[idx, 2], params)
@@ -109,10 +104,9 @@ def frame_observations(drive: RawDrive, frame: int, t: float, rows: pd.DataFrame
 
 def observations(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack, params: GateParams) -> list[Observation]:
     """Observations of every detection of a drive, in frame order."""
-    t_of = dict(zip(drive.frames["frame"].astype(int), drive.frames["t"].astype(float)))
     out = []
     for frame, rows in detections.groupby("frame", sort=True):
-        out += frame_observations(drive, int(frame), t_of[int(frame)], rows, track, params)
+        out += frame_observations(drive, int(frame), rows, track, params)
     n_points = sum(len(o.points) for o in out)
     n_candidates = sum(o.n_candidates for o in out)
     log.info("%s: %d detections with %d of %d candidate points kept by the parallax gate; %d without points",

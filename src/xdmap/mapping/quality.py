@@ -22,10 +22,11 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from xdmap import labels
-from xdmap.detect.base import mask_of
+from xdmap import artifacts, labels
+from xdmap.detect.masks import mask_of
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
+from xdmap.geometry.primitives import CYLINDER
 from xdmap.mapping.associate import CYLINDER_CLASSES
 
 ELEMENT_KINDS = {"pole": "cylinder", "traffic_light": "cylinder", "sign": "plate"}
@@ -36,6 +37,11 @@ class QualityParams:
     match_m: float = 0.5
     max_route_m: float = 50.0
     min_detections: int = 3
+
+    @staticmethod
+    def from_config(section: dict) -> "QualityParams":
+        """From the validated ``evaluation`` config section."""
+        return QualityParams(section["match_m"], section["max_route_m"], section["min_detections"])
 
 
 def truth_elements(objects: pd.DataFrame) -> pd.DataFrame:
@@ -126,22 +132,23 @@ def element_errors(elements: pd.DataFrame, truth: pd.DataFrame, pairs) -> pd.Dat
                "position_m": dist, "radius_m": np.nan, "height_m": np.nan, "width_m": np.nan,
                "plate_height_m": np.nan, "facing_deg": np.nan, "shape_ok": np.nan,
                "shape": el["shape"], "truth_shape": tr["shape"]}
-        if el["shape"] == "cylinder":
+        if el["shape"] == CYLINDER:
             row.update(radius_m=abs(el["radius"] - tr["radius"]), height_m=abs(el["height"] - tr["height"]))
         else:
             row.update(width_m=abs(el["width"] - tr["width"]), plate_height_m=abs(el["height"] - tr["height"]),
                        facing_deg=abs(float(_wrap_deg(el["yaw"] - tr["yaw"]))),
                        shape_ok=float(el["shape"] == tr["shape"]))
         rows.append(row)
-    return pd.DataFrame(rows, columns=["element", "truth_instance", "class", "position_m", "radius_m", "height_m",
-                                       "width_m", "plate_height_m", "facing_deg", "shape_ok", "shape", "truth_shape"])
+    columns = [c for c in artifacts.MAP_ERRORS.names if c not in ("sequence", "frame")]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def map_quality(drive: RawDrive, table: pd.DataFrame, detections: pd.DataFrame, est_poses: pd.DataFrame,
                 params: QualityParams = QualityParams()) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(counts per class and frame (local / global): truth instances considered, elements within
     max_route_m of the route, matched, matched_any (to any true element: precision); errors of
-    each matched element). :func:`summarise` turns them into rates and medians."""
+    each matched element), as artifacts.MAP_COUNTS and MAP_ERRORS rows of the drive's sequence.
+    :func:`summarise` turns them into rates and medians."""
     truth = truth_elements(drive.truth_objects())
     true_poses = drive.truth_poses()
     route = true_poses[["x", "y"]].to_numpy()
@@ -164,13 +171,16 @@ def map_quality(drive: RawDrive, table: pd.DataFrame, detections: pd.DataFrame, 
                 "elements": int((near["class"] == label).sum()) if len(near) else 0,
                 "matched": int((errors["class"] == label).sum()),
                 "matched_any": sum(1 for i, _, _ in any_pairs if near.iloc[i]["class"] == label)})
-    return pd.DataFrame(summaries), pd.concat(errors_out, ignore_index=True)
+    seq = drive.meta.sequence
+    return (artifacts.MAP_COUNTS.conform(pd.DataFrame(summaries).assign(sequence=seq)),
+            artifacts.MAP_ERRORS.conform(pd.concat(errors_out, ignore_index=True).assign(sequence=seq)))
 
 
 def summarise(counts: pd.DataFrame, errors: pd.DataFrame) -> pd.DataFrame:
     """Per class and frame (local / global): counts summed over the rows given (one sequence or
     all), recall = matched / truth, precision = elements matching any true element / elements,
-    medians of the matched elements' errors, shape accuracy of the plates."""
+    medians of the matched elements' errors, the share of plates facing within 10 degrees of the
+    truth, shape accuracy of the plates."""
     rows = []
     names = {labels.class_name(c): c for c in labels.OBJECT_CLASSES}
     for (frame, name), part in counts.groupby(["frame", "class"], sort=False):
@@ -183,17 +193,23 @@ def summarise(counts: pd.DataFrame, errors: pd.DataFrame) -> pd.DataFrame:
                      "median_position_m": e["position_m"].median(), "median_radius_m": e["radius_m"].median(),
                      "median_height_m": e["height_m"].median(), "median_width_m": e["width_m"].median(),
                      "median_plate_height_m": e["plate_height_m"].median(),
-                     "median_facing_deg": e["facing_deg"].median(), "shape_accuracy": e["shape_ok"].mean()})
+                     "median_facing_deg": e["facing_deg"].median(),
+                     "facing_within_10deg": (e["facing_deg"].dropna() <= 10.0).mean() if e["facing_deg"].notna().any()
+                     else np.nan, "shape_accuracy": e["shape_ok"].mean()})
     return pd.DataFrame(rows)
 
 
-def table1(poses: dict[str, pd.DataFrame], split: pd.DataFrame, maps: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """The paper's Table 1 from our data: per sequence the driven length (km, from the estimated
-    poses), training frames, evaluated test frames, and map elements per class; plus a total."""
+def table1(poses: dict[str, pd.DataFrame], splits: dict[str, pd.DataFrame], maps: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """The paper's Table 1 from our data: per sequence (in the order of ``poses``; every table
+    keyed by sequence) the driven length (km, from the estimated poses), training frames,
+    evaluated test frames, and map elements per class; plus a total."""
+    if not set(poses) == set(splits) == set(maps):
+        raise ValueError(f"table1: the sequences of the poses {list(poses)}, splits {list(splits)} and maps "
+                         f"{list(maps)} differ (expected the same)")
     rows = []
     for seq, table in poses.items():
         xy = table[["x", "y"]].to_numpy()
-        part = split[split["sequence"] == seq]
+        part = splits[seq]
         m = maps[seq]
         rows.append({"sequence": seq, "length_km": float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() / 1000),
                      "f_train": int((part["split"] == "train").sum()), "f_eval": int(part["evaluate"].sum()),
@@ -211,10 +227,12 @@ GOALS = {"recall": (">=", 0.95), "precision": (">=", 0.95), "median_position_m":
 """Issue goals on the default synthetic drives (objects within 50 m seen by >= 3 detections)."""
 
 
-def quality_table(counts: pd.DataFrame, errors: pd.DataFrame) -> pd.DataFrame:
-    """summarise() per sequence and for all sequences together ('all'), local frame first."""
-    parts = [summarise(counts[counts["sequence"] == s], errors[errors["sequence"] == s]).assign(sequence=s)
-             for s in counts["sequence"].unique()]
-    parts.append(summarise(counts, errors).assign(sequence="all"))
+def quality_table(counts: dict[str, pd.DataFrame], errors: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """summarise() per sequence ({sequence: map_quality tables}, in that order) and for all
+    sequences together ('all'), local frame first."""
+    if set(counts) != set(errors):
+        raise ValueError(f"map quality: counts of {list(counts)} but errors of {list(errors)} (expected the same)")
+    parts = [summarise(counts[s], errors[s]).assign(sequence=s) for s in counts]
+    parts.append(summarise(pd.concat(list(counts.values())), pd.concat(list(errors.values()))).assign(sequence="all"))
     table = pd.concat(parts, ignore_index=True)
     return table[["sequence"] + [c for c in table.columns if c != "sequence"]]

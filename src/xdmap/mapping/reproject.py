@@ -16,11 +16,12 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from xdmap.detect.base import mask_of
+from xdmap import artifacts
+from xdmap.detect.masks import mask_of
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
-from xdmap.mapping.export import cylinder_surface, plate_corners
+from xdmap.geometry.primitives import CYLINDER, centres, cylinder_surface, plate_corners
 from xdmap.motion import PoseTrack
 
 
@@ -34,6 +35,18 @@ class ReprojectionParams:
     min_pixels: int = 10
     every: int = 5  # frames scored: every n-th
 
+    @staticmethod
+    def from_config(section: dict) -> "ReprojectionParams":
+        """From the validated ``evaluation`` config section."""
+        return ReprojectionParams(section["reprojection_range_m"], section["reprojection_min_pixels"],
+                                  section["reprojection_every"])
+
+
+def matched_elements(errors: pd.DataFrame) -> dict[int, int]:
+    """True instance -> the map element matched to it in the local frame (map_quality's errors)."""
+    local = errors[errors["frame"] == "local"]
+    return dict(zip(local["truth_instance"].astype(int), local["element"].astype(int)))
+
 
 def render_map(table: pd.DataFrame, camera: PinholeCamera, T_world_camera: np.ndarray,
                max_range_m: float) -> np.ndarray:
@@ -42,12 +55,12 @@ def render_map(table: pd.DataFrame, camera: PinholeCamera, T_world_camera: np.nd
     T_cw = se3.inverse(T_world_camera)
     shapes = []
     for _, row in table.iterrows():
-        world = cylinder_surface(row, n=16, rings=2) if row["shape"] == "cylinder" else plate_corners(row)
+        world = cylinder_surface(row, n=16, rings=2) if row["shape"] == CYLINDER else plate_corners(row)
         p = se3.apply(T_cw, world)
         if np.any(p[:, 2] < 0.3) or np.linalg.norm(p.mean(0)) > max_range_m:
             continue  # behind, crossing the image plane, or too far
         uv, _ = camera.project(p)
-        shapes.append((float(np.linalg.norm(p.mean(0))), int(row["element"]), uv, row["shape"] == "cylinder"))
+        shapes.append((float(np.linalg.norm(p.mean(0))), int(row["element"]), uv, row["shape"] == CYLINDER))
     for _, element, uv, convex in sorted(shapes, key=lambda s: -s[0]):
         # sub-pixel vertices (8 fractional bits): a thin far pole is one or two pixels wide, and
         # rounding its outline to whole pixels would shift it by up to half of that
@@ -68,20 +81,19 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 def reprojection_scores(drive: RawDrive, table: pd.DataFrame, detections: pd.DataFrame, track: PoseTrack,
                         element_of_instance: dict[int, int], params: ReprojectionParams = ReprojectionParams()
                         ) -> pd.DataFrame:
-    """One row per (scored frame, visible true instance): IoU of the map's mask and of the
-    detector's mask (NaN when the detector did not report it in that frame)."""
+    """One row per (scored frame, visible true instance), as artifacts.REPROJECTION: IoU of the
+    map's mask and of the detector's mask (NaN when the detector did not report it in that frame)."""
     objects = drive.truth_objects()
     n = int(objects["id"].max()) + 1
     instance = np.zeros(n, np.int64)
     is_class = objects["label"].to_numpy() != 0
     instance[objects["id"].to_numpy()[is_class]] = objects["instance"].to_numpy()[is_class]
     det_element = {d: int(el) for el, ds in zip(table["element"], table["detections"]) for d in ds}
-    centre = {int(el): np.array([x, y, z + (h / 2 if shape == "cylinder" else 0.0)])
-              for el, x, y, z, h, shape in table[["element", "x", "y", "z", "height", "shape"]].itertuples(index=False)}
+    centre = dict(zip(table["element"].astype(int), centres(table)))
     rows = []
     frames = drive.frames.iloc[:: params.every]
-    for frame, t in zip(frames["frame"].astype(int), frames["t"].astype(float)):
-        T_wc = track.at(np.array([t]))[0] @ drive.meta.T_vehicle_camera
+    for frame in frames["frame"].astype(int):
+        T_wc = track.at(np.array([drive.trigger_time(frame)]))[0] @ drive.meta.T_vehicle_camera
         rendered = render_map(table, drive.meta.camera, T_wc, params.max_range_m)
         truth = instance[drive.camera_ids(frame).astype(np.int64)]
         dets = detections[detections["frame"] == frame]
@@ -97,15 +109,17 @@ def reprojection_scores(drive: RawDrive, table: pd.DataFrame, detections: pd.Dat
             rows.append({"frame": frame, "truth_instance": int(inst), "element": element, "pixels": int(count),
                          "iou_map": _iou(rendered == element, true_mask),
                          "iou_detector": _iou(det_mask, true_mask) if det_mask is not None else np.nan})
-    return pd.DataFrame(rows, columns=["frame", "truth_instance", "element", "pixels", "iou_map", "iou_detector"])
+    columns = [c for c in artifacts.REPROJECTION.names if c != "sequence"]
+    return artifacts.REPROJECTION.conform(pd.DataFrame(rows, columns=columns).assign(sequence=drive.meta.sequence))
 
 
-def reprojection_table(scores: pd.DataFrame) -> pd.DataFrame:
-    """Per sequence and 'all': instances scored, mean IoU of the map's masks and of the detector's
-    (a frame where the detector missed the instance counts as 0), and on the pairs the detector
-    also found: mean IoU of the map and of the detector, and how often the map wins."""
+def reprojection_table(scores: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Per sequence ({sequence: reprojection_scores}, in that order) and 'all': instances scored,
+    mean IoU of the map's masks and of the detector's (a frame where the detector missed the
+    instance counts as 0), and on the pairs the detector also found: mean IoU of the map and of
+    the detector, and how often the map wins."""
     rows = []
-    for seq, part in [*scores.groupby("sequence", sort=False), ("all", scores)]:
+    for seq, part in [*scores.items(), ("all", pd.concat(list(scores.values()), ignore_index=True))]:
         both = part.dropna(subset=["iou_detector"])
         rows.append({"sequence": seq, "instances": len(part), "iou_map": part["iou_map"].mean(),
                      "iou_detector_misses_as_0": part["iou_detector"].fillna(0.0).mean(),

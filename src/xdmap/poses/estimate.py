@@ -11,15 +11,14 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, fields
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from xdmap import artifacts
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
-from xdmap.motion import PoseTrack
 from xdmap.poses import graph
 from xdmap.poses.lidar_odometry import LIDAR, WHEEL, IcpParams, LidarOdometry, Step
 from xdmap.poses.wheel import WheelOdometry
@@ -27,18 +26,6 @@ from xdmap.poses.wheel import WheelOdometry
 log = logging.getLogger(__name__)
 
 START = "start"
-POSES_COLUMNS = {
-    "frame": "int64", "t": "float64",
-    "x": "float64", "y": "float64", "z": "float64",
-    "qx": "float64", "qy": "float64", "qz": "float64", "qw": "float64",
-    "sigma_x": "float64", "sigma_y": "float64", "sigma_z": "float64",
-    "sigma_roll": "float64", "sigma_pitch": "float64", "sigma_yaw": "float64",
-    "motion": "string", "icp_fitness": "float64",
-}
-"""poses.parquet: T_world_vehicle at each frame's trigger time; sigma_x/y/z: marginal 1-sigma
-of the position in the world frame (m); sigma_roll/pitch/yaw: of the rotation about the body
-axes (rad); motion: how the step from the previous frame was measured (start, lidar, wheel,
-constant_velocity); icp_fitness: ICP inlier fraction of that step (NaN unless lidar)."""
 
 
 @dataclass(frozen=True)
@@ -69,7 +56,7 @@ def motions_of(steps: list[Step], t: np.ndarray, wheel: WheelOdometry, params: g
 
 
 def estimate_poses(drive: RawDrive, params: PoseParams = PoseParams()) -> pd.DataFrame:
-    """poses.parquet rows (POSES_COLUMNS) for every frame of the drive."""
+    """poses.parquet rows (artifacts.POSES) for every frame of the drive."""
     frames = drive.frames["frame"].to_numpy(np.int64)
     t = drive.frames["t"].to_numpy(np.float64)
     wheel = WheelOdometry(drive.odometry, file=str(drive.path / "odometry.parquet"))
@@ -108,26 +95,4 @@ def poses_table(frames: np.ndarray, t: np.ndarray, fused: graph.Fused, steps: li
         table[name] = sig_r[:, i]
     table["motion"] = pd.array([START] + [s.source for s in steps], dtype="string")
     table["icp_fitness"] = np.r_[np.nan, [s.fitness for s in steps]]
-    return table.astype(POSES_COLUMNS)
-
-
-def load_poses(path: str | Path) -> tuple[pd.DataFrame, PoseTrack]:
-    """Read poses.parquet, check its columns and values, and return it with its PoseTrack.
-
-    The track extrapolates up to one frame interval beyond the ends (half sweeps of the
-    first and last scans)."""
-    path = Path(path)
-    table = pd.read_parquet(path)
-    missing = [c for c in POSES_COLUMNS if c not in table.columns]
-    if missing:
-        raise ValueError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(POSES_COLUMNS)})")
-    if len(table) == 0:
-        raise ValueError(f"{path}: no poses (expected one row per frame)")
-    values = table[["t", "x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy(np.float64)
-    if not np.isfinite(values).all():
-        raise ValueError(f"{path}: non-finite values in t, x, y, z or the quaternion (expected finite poses)")
-    t, T = RawDrive.poses_matrix(table)
-    if np.any(np.diff(t) <= 0):
-        raise ValueError(f"{path}: field 't': expected strictly increasing times")
-    margin = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    return table, PoseTrack(t, T, margin_s=margin)
+    return artifacts.POSES.conform(table)

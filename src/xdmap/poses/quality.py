@@ -10,7 +10,9 @@ d metres further along the true path; a constant offset does not affect it.
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
+from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 
 
@@ -64,30 +66,25 @@ GOALS = {"ate_trans_rmse_m": 0.05, "rpe_trans_rmse_m": 0.01, "rpe_rot_rmse_deg":
 """Issue goals on the default synthetic drives: ATE <= 5 cm, RPE(10 m) <= 1 cm and <= 0.05 deg."""
 
 
-def sequence_quality(drive_path, poses_path, rpe_distance_m: float = 10.0) -> dict:
-    """Quality of a sequence's poses.parquet against its drive's truth/poses.parquet."""
-    from xdmap.drive import RawDrive
-    from xdmap.poses.estimate import load_poses
-
-    drive = RawDrive.open(drive_path)
-    table, _ = load_poses(poses_path)
+def sequence_quality(drive: RawDrive, poses: pd.DataFrame, rpe_distance_m: float = 10.0) -> dict:
+    """Quality of a sequence's estimated poses (artifacts.POSES rows) against its drive's truth."""
     truth = drive.truth_poses()
-    if not np.array_equal(table["frame"].to_numpy(), truth["frame"].to_numpy()):
-        raise ValueError(f"{poses_path}: frames differ from {drive_path}/truth/poses.parquet (expected the same frames)")
-    _, T_est = RawDrive.poses_matrix(table)
+    if not np.array_equal(poses["frame"].to_numpy(), truth["frame"].to_numpy()):
+        raise ValueError(f"{drive.meta.sequence}: the estimated poses' frames differ from "
+                         f"{drive.path}/truth/poses.parquet (expected the same frames)")
+    _, T_est = RawDrive.poses_matrix(poses)
     _, T_true = RawDrive.poses_matrix(truth)
-    motion = table["motion"].value_counts().to_dict()
-    return {"sequence": drive.meta.sequence, **pose_quality(T_est, T_true, rpe_distance_m),
-            "median_sigma_xy_m": float(np.median(np.hypot(table["sigma_x"], table["sigma_y"]))),
+    motion = poses["motion"].value_counts().to_dict()
+    return {**pose_quality(T_est, T_true, rpe_distance_m),
+            "median_sigma_xy_m": float(np.median(np.hypot(poses["sigma_x"], poses["sigma_y"]))),
             "steps_lidar": int(motion.get("lidar", 0)), "steps_wheel": int(motion.get("wheel", 0)),
             "steps_constant_velocity": int(motion.get("constant_velocity", 0))}
 
 
-def quality_table(records: list[dict]):
-    """One row per sequence plus a frame-weighted 'all' row (RMSEs pooled over frames / pairs)."""
-    import pandas as pd
-
-    table = pd.DataFrame(records)
+def quality_table(records: dict[str, dict]) -> pd.DataFrame:
+    """One row per sequence ({sequence: sequence_quality record}) plus a frame-weighted 'all' row
+    (RMSEs pooled over frames / pairs)."""
+    table = pd.DataFrame([{"sequence": seq, **record} for seq, record in records.items()])
     total = {"sequence": "all", "frames": int(table["frames"].sum()), "length_m": float(table["length_m"].sum()),
              "rpe_pairs": int(table["rpe_pairs"].sum())}
     for col in table.columns:

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from xdmap import labels
-from xdmap.detect.base import mask_of
+from xdmap.detect.masks import mask_of
 from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
 from xdmap.geometry.spherical import SphericalLidar

@@ -19,7 +19,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from xdmap.artifacts import NetworkInputs
+from xdmap.drive import RawDrive
 from xdmap.geometry.spherical import SphericalLidar
+from xdmap.motion import PoseTrack, scan_at_reference
 
 SUBPIXEL_BITS = 8
 
@@ -123,3 +126,17 @@ def network_inputs(xyz: np.ndarray, intensity: np.ndarray, lidar: SphericalLidar
     channels[1:4, valid] = np.asarray(xyz, np.float32)[winner].T
     channels[4][valid] = np.asarray(intensity, np.float32)[winner]
     return channels, valid
+
+
+def sequence_inputs(drive: RawDrive, frames: list[int], track: PoseTrack, mc: bool) -> NetworkInputs:
+    """Network inputs (rule network_inputs) of the given frames, deskewed (mc) or as measured:
+    channels [F,5,H,W] float16 as :func:`network_inputs`, valid [F,H,W] bool."""
+    H, W = drive.meta.lidar.shape
+    chans, valid = [], []
+    for frame in frames:
+        c, v = network_inputs(scan_at_reference(drive, frame, track, mc), drive.scan(frame).intensity, drive.meta.lidar)
+        chans.append(c.astype(np.float16))
+        valid.append(v)
+    return NetworkInputs(drive.meta.sequence, mc, np.array(frames, np.int64),
+                         np.stack(chans) if chans else np.zeros((0, len(INPUT_CHANNELS), H, W), np.float16),
+                         np.stack(valid) if valid else np.zeros((0, H, W), bool))

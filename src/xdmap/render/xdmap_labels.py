@@ -1,7 +1,9 @@
 """XD-MAP pseudo labels: the parametric map rendered into one LiDAR scan (DESIGN section 5,
 the paper's section 4.1), all around the car.
 
-    elements  = map elements within tau (m) of the scan's reference position
+    elements  = map elements within tau (m) of the sensor: their centre's horizontal distance
+                from the LiDAR origin at the reference pose (:func:`within_range`, the one
+                definition of distance that rendering and scoring share)
     polygons  = per element its projected silhouette (cylinder: convex hull of its surface
                 rings; plate: its outline), kept if any vertex lies inside the image
     segments  = drawn far to near (nearer overwrite), each dropped below min_pixels, then
@@ -27,14 +29,21 @@ import pandas as pd
 
 from xdmap import labels
 from xdmap.geometry import se3
+from xdmap.geometry.primitives import CYLINDER, centres, cylinder_axis, cylinder_surface, plate_corners, plate_normal
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.mapping.export import cylinder_axis, cylinder_surface, plate_corners
 from xdmap.render.range_image import fill_polygon, image_coords
+
+
+def within_range(points_lidar: np.ndarray, range_m: float) -> np.ndarray:
+    """[N] bool: points [N,3] (LiDAR frame) whose horizontal distance from the sensor is at most
+    range_m. The element range tau means this for map elements (their centres) when labels are
+    rendered, and for points and pixels when labels are scored within tau."""
+    p = np.asarray(points_lidar, np.float64).reshape(-1, 3)
+    return np.hypot(p[:, 0], p[:, 1]) <= range_m
 
 
 @dataclass(frozen=True)
 class LabelParams:
-    element_range_m: float = 50.0
     min_pixels: int = 2
     dilate_px: int = 1
     margin_traffic_light_m: float = 0.05
@@ -52,11 +61,11 @@ class Labels:
 
 def silhouette(row: pd.Series, T_lidar_world: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray, np.ndarray] | None:
     """The element's polygon (x, y) in continuous image coordinates, None if no vertex is inside."""
-    world = cylinder_surface(row) if row["shape"] == "cylinder" else plate_corners(row)
+    world = cylinder_surface(row) if row["shape"] == CYLINDER else plate_corners(row)
     x, y, _ = image_coords(se3.apply(T_lidar_world, world), lidar)
     if not ((y >= -0.5) & (y <= lidar.rows - 0.5)).any():
         return None
-    if row["shape"] == "cylinder":
+    if row["shape"] == CYLINDER:
         # a convex hull needs seam-continuous columns: each vertex within half a turn of the first
         xu = x + np.round((x[0] - x) / lidar.columns) * lidar.columns
         hull = cv2.convexHull(np.stack([xu, y], axis=1).astype(np.float32)).reshape(-1, 2)
@@ -74,7 +83,7 @@ def _dilate(mask: np.ndarray, px: int) -> np.ndarray:
 
 def in_depth_interval(row: pd.Series, points_world: np.ndarray, params: LabelParams) -> np.ndarray:
     """[N] bool: points inside the element's labelling volume (its shape plus its margin)."""
-    if row["shape"] == "cylinder":
+    if row["shape"] == CYLINDER:
         margin = params.margin_traffic_light_m if row["class"] == labels.TRAFFIC_LIGHT else params.margin_pole_m
         foot, top = cylinder_axis(row)
         axis = (top - foot) / np.linalg.norm(top - foot)
@@ -82,13 +91,14 @@ def in_depth_interval(row: pd.Series, points_world: np.ndarray, params: LabelPar
         along = rel @ axis
         radial = np.linalg.norm(rel - along[:, None] * axis, axis=1)
         return (radial <= row["radius"] + margin) & (along >= -margin) & (along <= np.linalg.norm(top - foot) + margin)
-    normal = np.array([np.cos(row["yaw"]), np.sin(row["yaw"]), 0.0])
+    normal = plate_normal(row["yaw"])
     return np.abs((points_world - np.array([row["x"], row["y"], row["z"]])) @ normal) <= params.sign_depth_m / 2
 
 
 def render_xdmap(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataFrame, lidar: SphericalLidar,
-                 params: LabelParams = LabelParams()) -> Labels:
-    """Labels of one scan: xyz [N,3] in the LiDAR frame of the reference pose T_world_lidar."""
+                 range_m: float, params: LabelParams = LabelParams()) -> Labels:
+    """Labels of one scan: xyz [N,3] in the LiDAR frame of the reference pose T_world_lidar, from
+    the map elements within range_m (the variant's tau, see :func:`within_range`)."""
     H, W = lidar.shape
     semantic = np.zeros((H, W), np.uint8)
     instance = np.zeros((H, W), np.uint32)
@@ -98,10 +108,9 @@ def render_xdmap(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataFrame
     if len(table) == 0:
         return Labels(semantic, instance, point_sem, point_inst)
     T_lw = se3.inverse(T_world_lidar)
-    origin = T_world_lidar[:3, 3]
-    centre = table[["x", "y"]].to_numpy()
-    distance = np.hypot(centre[:, 0] - origin[0], centre[:, 1] - origin[1])
-    near = np.flatnonzero(distance <= params.element_range_m)
+    centre = se3.apply(T_lw, centres(table))
+    distance = np.hypot(centre[:, 0], centre[:, 1])
+    near = np.flatnonzero(within_range(centre, range_m))
     xyz = np.asarray(xyz, np.float64)
     row_px, col_px, _, valid = lidar.project(xyz)
     segments = []

@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from xdmap import io, labels
+from xdmap import labels
 from xdmap.sim import polyline
 
 log = logging.getLogger(__name__)
@@ -94,23 +93,6 @@ class City:
 
     def node_index(self, i: int, j: int) -> int:
         return int(i * self.params.ny + j)
-
-    def save(self, folder: str | Path) -> None:
-        folder = Path(folder)
-        io.save_parquet(folder / "nodes.parquet", self.nodes)
-        io.save_parquet(folder / "edges.parquet", self.edges)
-        roads = pd.concat([pd.DataFrame({"edge": e, "k": np.arange(len(p)), "x": p[:, 0], "y": p[:, 1]})
-                           for e, p in sorted(self.polylines.items())], ignore_index=True)
-        io.save_parquet(folder / "roads.parquet", roads)
-        io.save_parquet(folder / "objects.parquet", self.objects)
-        io.save_parquet(folder / "moving.parquet", self.moving)
-
-    @staticmethod
-    def load(folder: str | Path, name: str, params: CityParams) -> "City":
-        folder = Path(folder)
-        read = {n: pd.read_parquet(folder / f"{n}.parquet") for n in ("nodes", "edges", "roads", "objects", "moving")}
-        polylines = {int(e): g.sort_values("k")[["x", "y"]].to_numpy() for e, g in read["roads"].groupby("edge")}
-        return City(name, params, read["nodes"], read["edges"], polylines, read["objects"], read["moving"])
 
 
 def build_city(name: str, params: CityParams, rng: np.random.Generator) -> City:

@@ -1,0 +1,604 @@
+"""Result files as typed artifacts: each file's schema, its one writer and its one reader.
+
+Every result a rule writes and another reads goes through this module; scripts never open a
+result file by hand. A file records what it is and whose it is (Parquet schema metadata,
+an ``_artifact`` entry in NPZ, an ``artifact`` field in JSON): ``{"artifact": kind,
+"sequence": ..., ...}``. Readers check the kind, the identity asked for, every column or
+array with its type, and raise ArtifactError naming the file, the field, what was expected
+and what was found. Aggregating rules pair their inputs by that recorded identity
+(:func:`by_sequence`), never by position.
+
+| file (under results/)                 | writer                     | reader                     |
+|---------------------------------------|----------------------------|----------------------------|
+| config.yaml                           | save_config                | (people; config.load_config) |
+| cities/{city}/                        | save_city                  | load_city                  |
+| {seq}/drive_summary.json              | DRIVE_SUMMARY.save         | DRIVE_SUMMARY.load         |
+| {seq}/detections.parquet              | DETECTIONS.save            | DETECTIONS.load            |
+| {seq}/poses.parquet                   | POSES.save                 | load_poses                 |
+| {seq}/pose_quality.json               | POSE_QUALITY.save          | POSE_QUALITY.load          |
+| {seq}/split.parquet                   | SPLIT.save                 | SPLIT.load                 |
+| split_check.json                      | SPLIT_CHECK.save           | SPLIT_CHECK.load           |
+| {seq}/map.parquet                     | MAP.save                   | MAP.load                   |
+| {seq}/map_rejected.parquet            | REJECTED.save              | REJECTED.load              |
+| {seq}/map_quality_{counts,errors}.parquet | MAP_COUNTS.save, MAP_ERRORS.save | MAP_COUNTS.load, MAP_ERRORS.load |
+| {seq}/reprojection.parquet            | REPROJECTION.save          | REPROJECTION.load          |
+| labels/{variant}/{seq}/labels.npz     | save_labels                | load_labels                |
+| labels/{variant}/{seq}/quality.json   | save_label_quality         | load_label_quality         |
+| inputs/{mc}/{seq}/inputs.npz          | save_inputs                | load_inputs                |
+| tables/*.csv, *.md, *.tex             | save_table, save_table_tex | (people, pandas)           |
+
+End products in the formats of other tools have their writers beside the format:
+``{seq}/map.ply`` (xdmap.mapping.export.save_ply), ``exports/{variant}/{seq}/``
+(xdmap.render.export.export_labels; read back by xdmap.formats), ``figures/*.png``
+(xdmap.figures.save).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import yaml
+
+from xdmap import io, tables
+from xdmap.drive import RawDrive
+from xdmap.geometry.primitives import PLATE_SHAPES
+from xdmap.metrics.panoptic import PanopticQuality
+from xdmap.metrics.semantic import ConfusionMatrix
+from xdmap.motion import PoseTrack
+from xdmap.sim.city import City, CityParams
+
+_META = b"xdmap"
+_NPZ_META = "_artifact"
+
+
+class ArtifactError(ValueError):
+    """A result file is missing, corrupt, of another kind, or breaks its schema."""
+
+    def __init__(self, path: str | Path, field: str, expected: str, found: str | None = None):
+        self.path, self.field, self.expected, self.found = str(path), field, expected, found
+        super().__init__(f"{path}: field '{field}': expected {expected}" + (f", found {found}" if found is not None else ""))
+
+
+def _check_keys(path, kind: str, keys: tuple[str, ...], found: dict, expect: dict) -> dict[str, str]:
+    if found.get("artifact") != kind:
+        raise ArtifactError(path, "artifact", f"a {kind} artifact", repr(found.get("artifact", "no xdmap record")))
+    for key in keys:
+        if not isinstance(found.get(key), str):
+            raise ArtifactError(path, key, "the artifact's identity", repr(found.get(key)))
+    for key, value in expect.items():
+        if found.get(key) != value:
+            raise ArtifactError(path, key, repr(value), repr(found.get(key)))
+    return {key: found[key] for key in keys}
+
+
+def _identity(path, kind: str, keys: tuple[str, ...], given: dict) -> dict:
+    if set(given) != set(keys) or not all(isinstance(v, str) and v for v in given.values()):
+        raise ArtifactError(path, "identity", f"{kind} keyed by {', '.join(keys)} (non-empty strings)", repr(given))
+    return {"artifact": kind, **{k: given[k] for k in keys}}
+
+
+# ---------------------------------------------------------------------------------- Parquet tables
+
+_PANDAS = {pa.int64(): "int64", pa.int32(): "int32", pa.uint8(): "uint8", pa.uint32(): "uint32",
+           pa.float32(): "float32", pa.float64(): "float64", pa.bool_(): "bool", pa.string(): "string"}
+
+
+@dataclass(frozen=True)
+class TableArtifact:
+    """A Parquet table: columns (name, Arrow type) in order, identified by ``keys``."""
+
+    kind: str
+    columns: tuple[tuple[str, pa.DataType], ...]
+    keys: tuple[str, ...] = ("sequence",)
+    doc: str = ""
+
+    @property
+    def names(self) -> list[str]:
+        return [name for name, _ in self.columns]
+
+    @property
+    def schema(self) -> pa.Schema:
+        return pa.schema(list(self.columns))
+
+    def conform(self, table: pd.DataFrame) -> pd.DataFrame:
+        """The table's columns in schema order with their pandas dtypes (lists stay objects)."""
+        out = table[self.names].copy()
+        return out.astype({n: _PANDAS[t] for n, t in self.columns if t in _PANDAS})
+
+    def empty(self) -> pd.DataFrame:
+        return self.conform(pd.DataFrame({n: pd.Series([], dtype=object) for n in self.names}))
+
+    def save(self, path: str | Path, table: pd.DataFrame, **keys: str) -> None:
+        """Write ``table`` atomically, checked against the schema, with its identity."""
+        identity = _identity(path, self.kind, self.keys, keys)
+        missing = [n for n in self.names if n not in table.columns]
+        extra = [c for c in table.columns if c not in self.names]
+        if missing or extra:
+            raise ArtifactError(path, (missing or extra)[0], f"the {self.kind} columns {self.names}",
+                                f"missing {missing}, unexpected {extra}")
+        for key in self.keys:
+            if key in self.names and not (table[key] == keys[key]).all():
+                raise ArtifactError(path, key, f"'{keys[key]}' in every row (the artifact's {key})",
+                                    repr(sorted(set(table[key].astype(str)))[:5]))
+        try:
+            arrow = pa.Table.from_pandas(table[self.names], schema=self.schema, preserve_index=False)
+        except (pa.ArrowException, TypeError, ValueError) as err:
+            raise ArtifactError(path, "columns", f"values of the types {self.schema}", str(err)) from err
+        arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}),
+                                               _META: json.dumps(identity, sort_keys=True).encode()})
+        with io.atomic_path(path) as tmp:
+            pq.write_table(arrow, tmp)
+
+    def identity(self, path: str | Path, **expect: str) -> dict[str, str]:
+        """The keys a file records (its kind and any ``expect``-ed key values checked)."""
+        if not Path(path).is_file():
+            raise ArtifactError(path, "file", f"a {self.kind} table (.parquet)", "no such file")
+        try:
+            schema = pq.read_schema(path)
+        except (pa.ArrowException, OSError) as err:
+            raise ArtifactError(path, "file", f"a Parquet {self.kind} table", str(err)) from err
+        return _check_keys(path, self.kind, self.keys, _parquet_record(schema, path), expect)
+
+    def load(self, path: str | Path, **expect: str) -> pd.DataFrame:
+        """The table, checked: its kind, ``expect``-ed keys, every column and its type."""
+        return self.load_keyed(path, **expect)[1]
+
+    def load_keyed(self, path: str | Path, **expect: str) -> tuple[dict[str, str], pd.DataFrame]:
+        """(the keys the file records, the table), checked as :meth:`load`."""
+        keys = self.identity(path, **expect)
+        try:
+            arrow = pq.read_table(path)
+        except (pa.ArrowException, OSError) as err:
+            raise ArtifactError(path, "file", f"a Parquet {self.kind} table", str(err)) from err
+        for name, typ in self.columns:
+            if name not in arrow.schema.names:
+                raise ArtifactError(path, name, f"a column of type {typ}", "no such column")
+            if arrow.schema.field(name).type != typ:
+                raise ArtifactError(path, name, f"type {typ}", str(arrow.schema.field(name).type))
+        extra = [n for n in arrow.schema.names if n not in self.names]
+        if extra:
+            raise ArtifactError(path, extra[0], f"only the {self.kind} columns {self.names}", "an unexpected column")
+        return keys, self.conform(arrow.to_pandas())
+
+
+def _parquet_record(schema: pa.Schema, path) -> dict:
+    raw = (schema.metadata or {}).get(_META)
+    try:
+        return json.loads(raw) if raw else {}
+    except json.JSONDecodeError as err:
+        raise ArtifactError(path, "artifact", "a JSON xdmap record in the Parquet metadata", str(err)) from err
+
+
+def _columns(spec: dict[str, pa.DataType]) -> tuple[tuple[str, pa.DataType], ...]:
+    return tuple(spec.items())
+
+
+F64, I64, STR = pa.float64(), pa.int64(), pa.string()
+
+DETECTIONS = TableArtifact("detections", _columns({
+    "frame": I64, "detection": I64, "class": pa.uint8(), "score": pa.float32(),
+    "height": pa.int32(), "width": pa.int32(), "rle": STR,
+    "bbox_x": F64, "bbox_y": F64, "bbox_w": F64, "bbox_h": F64,
+    "area": I64, "contours": pa.list_(pa.list_(pa.int32()))}),
+    doc="""one row per instance mask: frame; detection id, unique within the sequence (0, 1, ... in
+frame order); class 1 pole, 2 traffic light, 3 traffic sign; score in [0, 1]; height, width of
+the image (px); rle: COCO compressed RLE counts (pycocotools); COCO bbox (px); area (pixels);
+contours: outer boundary of each connected part, flat x0, y0, x1, y1, ...""")
+
+POSES = TableArtifact("poses", _columns({
+    "frame": I64, "t": F64, "x": F64, "y": F64, "z": F64, "qx": F64, "qy": F64, "qz": F64, "qw": F64,
+    "sigma_x": F64, "sigma_y": F64, "sigma_z": F64, "sigma_roll": F64, "sigma_pitch": F64, "sigma_yaw": F64,
+    "motion": STR, "icp_fitness": F64}),
+    doc="""T_world_vehicle at each frame's trigger time; sigma_x/y/z: marginal 1-sigma of the
+position in the world frame (m); sigma_roll/pitch/yaw: of the rotation about the body axes
+(rad); motion: how the step from the previous frame was measured (start, lidar, wheel,
+constant_velocity); icp_fitness: ICP inlier fraction of that step (NaN unless lidar).""")
+
+SPLIT = TableArtifact("split", _columns({
+    "sequence": STR, "city": STR, "frame": I64, "t": F64, "x": F64, "y": F64,
+    "split": STR, "area": STR, "evaluate": pa.bool_()}),
+    doc="""one row per frame of one sequence; x, y: estimated reference position (m); split:
+train, test or buffer; area: the test area of a test or buffer frame ("" for train); evaluate:
+the test frames that are scored (every n-th).""")
+
+MAP = TableArtifact("map", _columns({
+    "element": I64, "class": pa.uint8(), "shape": STR,
+    "x": F64, "y": F64, "z": F64, "radius": F64, "height": F64, "width": F64, "yaw": F64,
+    "tilt_x": F64, "tilt_y": F64,
+    "n_detections": I64, "n_views": I64, "n_points": I64, "n_rays": I64, "rms_points_m": F64, "rms_rays_px": F64,
+    "sigma_x": F64, "sigma_y": F64, "sigma_z": F64, "sigma_radius": F64, "sigma_height": F64, "sigma_width": F64,
+    "sigma_yaw": F64, **{f"cost_{shape}": F64 for shape in PLATE_SHAPES},
+    "facing": STR, "detections": pa.list_(I64)}),
+    doc="""one row per element (world frame, m, rad; NaN where a shape has no such parameter):
+cylinders (poles, traffic lights): x, y, z = axis foot, radius, height (foot to top), tilt_x/y
+(m per m); plates (signs): x, y, z = centre, yaw = facing normal, width, height. Statistics:
+detections, distinct frames (views), points and outline rays used; RMS of the point residuals
+(m) and of the ray residuals (px); 1-sigma of the parameters; cost_<shape>: the robust cost of
+each plate shape (the least wins); facing: what decided a sign's facing (post, post_points,
+cameras; "" for cylinders); detections: the ids of its detections.""")
+
+REJECTED = TableArtifact("map_rejected", _columns({
+    "candidate": I64, "class": pa.uint8(), "n_detections": I64, "n_views": I64, "n_points": I64,
+    "x": F64, "y": F64, "z": F64, "reason": STR}),
+    doc="candidates left out of the map, with the median of their points and the reason")
+
+MAP_COUNTS = TableArtifact("map_quality_counts", _columns({
+    "sequence": STR, "class": STR, "frame": STR, "truth": I64, "elements": I64, "matched": I64, "matched_any": I64}),
+    doc="per class and frame (local, global): truth instances considered, elements near the route, matched")
+
+MAP_ERRORS = TableArtifact("map_quality_errors", _columns({
+    "sequence": STR, "frame": STR, "element": I64, "truth_instance": I64, "class": I64, "position_m": F64,
+    "radius_m": F64, "height_m": F64, "width_m": F64, "plate_height_m": F64, "facing_deg": F64, "shape_ok": F64,
+    "shape": STR, "truth_shape": STR}),
+    doc="per matched element and frame (local, global): its parameter errors against the truth")
+
+REPROJECTION = TableArtifact("reprojection", _columns({
+    "sequence": STR, "frame": I64, "truth_instance": I64, "element": I64, "pixels": I64,
+    "iou_map": F64, "iou_detector": F64}),
+    doc="per scored frame and visible true instance: IoU of the map's mask and of the detector's")
+
+
+def load_poses(path: str | Path, **expect: str) -> "Poses":
+    """poses.parquet with its values checked (finite, strictly increasing times) and its track."""
+    keys, table = POSES.load_keyed(path, **expect)
+    if len(table) == 0:
+        raise ArtifactError(path, "frame", "one row per frame", "no rows")
+    values = table[["t", "x", "y", "z", "qx", "qy", "qz", "qw"]].to_numpy(np.float64)
+    if not np.isfinite(values).all():
+        raise ArtifactError(path, "t, x, y, z, qx, qy, qz, qw", "finite values", "NaN or infinity")
+    if np.any(np.diff(table["t"].to_numpy()) <= 0):
+        raise ArtifactError(path, "t", "strictly increasing times")
+    return Poses(keys["sequence"], table)
+
+
+@dataclass(frozen=True, eq=False)
+class Poses:
+    """A sequence's estimated poses (POSES rows) and their track for queries between frames."""
+
+    sequence: str
+    table: pd.DataFrame
+
+    @property
+    def track(self) -> PoseTrack:
+        """Interpolates between frames; extrapolates up to one frame interval beyond the ends
+        (the half sweeps of the first and last scans)."""
+        t, T = RawDrive.poses_matrix(self.table)
+        return PoseTrack(t, T, margin_s=float(np.median(np.diff(t))) if len(t) > 1 else 1.0)
+
+
+def by_sequence(tables: Iterable[tuple[str, Any]]) -> dict[str, Any]:
+    """{sequence: item} from (sequence, item) pairs, in their order; a sequence twice is an error."""
+    out: dict[str, Any] = {}
+    for seq, item in tables:
+        if seq in out:
+            raise ArtifactError(seq, "sequence", "each sequence once among the inputs", "twice")
+        out[seq] = item
+    return out
+
+
+def load_tables(artifact: TableArtifact, paths: Iterable[str | Path]) -> dict[str, pd.DataFrame]:
+    """{sequence: table} of several files of one artifact, keyed by the sequence each records."""
+    return by_sequence((keys["sequence"], table) for keys, table in map(artifact.load_keyed, paths))
+
+
+# ------------------------------------------------------------------------------------- JSON records
+
+@dataclass(frozen=True)
+class RecordArtifact:
+    """A JSON record: required fields, identified by ``keys``."""
+
+    kind: str
+    fields: tuple[str, ...]
+    keys: tuple[str, ...] = ("sequence",)
+
+    def save(self, path: str | Path, record: dict, **keys: str) -> None:
+        missing = [f for f in self.fields if f not in record]
+        if missing:
+            raise ArtifactError(path, missing[0], f"the {self.kind} fields {list(self.fields)}", "missing")
+        data = {**_identity(path, self.kind, self.keys, keys), **record}
+        with io.atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(data, indent=1, sort_keys=True, allow_nan=True) + "\n")
+
+    def load(self, path: str | Path, **expect: str) -> dict:
+        """The record without its identity fields (see :meth:`load_keyed`)."""
+        return self.load_keyed(path, **expect)[1]
+
+    def load_keyed(self, path: str | Path, **expect: str) -> tuple[dict[str, str], dict]:
+        """(the keys the file records, the record without them)."""
+        data = self._read(path)
+        keys = _check_keys(path, self.kind, self.keys, data, expect)
+        missing = [f for f in self.fields if f not in data]
+        if missing:
+            raise ArtifactError(path, missing[0], f"the {self.kind} fields {list(self.fields)}", "missing")
+        return keys, {k: v for k, v in data.items() if k not in ("artifact", *self.keys)}
+
+    def _read(self, path) -> dict:
+        try:
+            data = json.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise ArtifactError(path, "file", f"a {self.kind} record (.json)", "no such file") from None
+        except (OSError, json.JSONDecodeError) as err:
+            raise ArtifactError(path, "file", f"a JSON {self.kind} record", str(err)) from err
+        if not isinstance(data, dict):
+            raise ArtifactError(path, "file", "a JSON object", type(data).__name__)
+        return data
+
+
+DRIVE_SUMMARY = RecordArtifact("drive_summary", ("n_frames", "duration_s", "n_points", "n_empty_scans", "length_m",
+                                                 "synthetic"))
+POSE_QUALITY = RecordArtifact("pose_quality", ("frames", "length_m", "ate_trans_rmse_m", "rpe_pairs",
+                                               "rpe_trans_rmse_m", "rpe_rot_rmse_deg"))
+SPLIT_CHECK = RecordArtifact("split_check", ("min_distance_m", "cities", "sequences"), keys=())
+
+
+def load_records(artifact: RecordArtifact, paths: Iterable[str | Path]) -> dict[str, dict]:
+    """{sequence: record} of several files of one record artifact, keyed by the sequence each records."""
+    return by_sequence((keys["sequence"], record) for keys, record in map(artifact.load_keyed, paths))
+
+
+# ---------------------------------------------------------------------------------- label quality
+
+CONFUSIONS = ("cm2d", "cm2d_fov", "cm2d_undilated", "cm3d", "cm2d_range", "cm3d_range")
+"""2D all around, 2D inside the camera view, 2D without the dilation (XD-MAP only), 3D, and 2D
+and 3D within the variant's range tau."""
+
+
+@dataclass(eq=False)
+class LabelQuality:
+    """Confusion matrices (CONFUSIONS; cm2d_undilated None for baselines) and panoptic counts of
+    one variant's labels against the truth. Pooling sums the counts."""
+
+    confusion: dict[str, ConfusionMatrix | None]
+    panoptic: PanopticQuality
+
+    @staticmethod
+    def pooled(parts: list["LabelQuality"]) -> "LabelQuality":
+        confusion = {}
+        for name in CONFUSIONS:
+            cms = [p.confusion[name] for p in parts if p.confusion[name] is not None]
+            confusion[name] = ConfusionMatrix(counts=np.sum([c.counts for c in cms], axis=0),
+                                              missed=np.sum([c.missed for c in cms], axis=0)) if cms else None
+        pq = PanopticQuality(min_points=parts[0].panoptic.min_points)
+        for k in ("tp", "fp", "fn", "iou_sum"):
+            for c in pq.classes:
+                getattr(pq, k)[c] = sum(getattr(p.panoptic, k)[c] for p in parts)
+        return LabelQuality(confusion, pq)
+
+
+_LABEL_QUALITY = RecordArtifact("label_quality", (*CONFUSIONS, "pq"), keys=("variant", "sequence"))
+
+
+def save_label_quality(path: str | Path, quality: LabelQuality, variant: str, sequence: str) -> None:
+    record = {name: None if cm is None else {"counts": cm.counts.tolist(), "missed": cm.missed.tolist()}
+              for name, cm in quality.confusion.items()}
+    pq = quality.panoptic
+    record["pq"] = {"min_points": pq.min_points, **{k: {str(c): float(v) for c, v in getattr(pq, k).items()}
+                                                    for k in ("tp", "fp", "fn", "iou_sum")}}
+    _LABEL_QUALITY.save(path, record, variant=variant, sequence=sequence)
+
+
+def load_label_quality(path: str | Path) -> tuple[dict[str, str], LabelQuality]:
+    """(identity {variant, sequence}, the quality)."""
+    keys, record = _LABEL_QUALITY.load_keyed(path)
+    try:
+        confusion = {name: None if record[name] is None else
+                     ConfusionMatrix(counts=np.asarray(record[name]["counts"], np.int64),
+                                     missed=np.asarray(record[name]["missed"], np.int64)) for name in CONFUSIONS}
+        pq = PanopticQuality(min_points=int(record["pq"]["min_points"]))
+        for k in ("tp", "fp", "fn", "iou_sum"):
+            for c in pq.classes:
+                getattr(pq, k)[c] = float(record["pq"][k][str(c)])
+    except (KeyError, TypeError, ValueError) as err:
+        raise ArtifactError(path, "cm*/pq", "confusion counts and panoptic counts per class", repr(err)) from err
+    return keys, LabelQuality(confusion, pq)
+
+
+# --------------------------------------------------------------------------------------- NPZ arrays
+
+def _save_arrays(path: str | Path, identity: dict, arrays: dict[str, np.ndarray]) -> None:
+    io.save_npz(path, **arrays, **{_NPZ_META: np.array([json.dumps(identity, sort_keys=True)])})
+
+
+def _load_arrays(path: str | Path, kind: str, keys: tuple[str, ...], spec: dict[str, tuple[str, int]],
+                 expect: dict) -> tuple[dict[str, str], dict[str, np.ndarray]]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise ArtifactError(path, "file", f"a {kind} archive (.npz)", "no such file") from None
+    except (OSError, ValueError) as err:
+        raise ArtifactError(path, "file", f"a readable NPZ {kind} archive", str(err)) from err
+    try:
+        identity = json.loads(str(arrays.pop(_NPZ_META).reshape(-1)[0])) if _NPZ_META in arrays else {}
+    except (json.JSONDecodeError, IndexError) as err:
+        raise ArtifactError(path, _NPZ_META, "a JSON xdmap record", str(err)) from err
+    keyed = _check_keys(path, kind, keys, identity, expect)
+    for name, (dtype, ndim) in spec.items():
+        if name not in arrays:
+            raise ArtifactError(path, name, f"a {dtype} array with {ndim} dimension(s)", "no such array")
+        a = arrays[name]
+        if a.dtype != np.dtype(dtype) or a.ndim != ndim:
+            raise ArtifactError(path, name, f"{dtype} with {ndim} dimension(s)", f"{a.dtype} of shape {a.shape}")
+    return keyed, arrays
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceLabels:
+    """One variant's labels of one sequence (labels.npz), F rendered frames of H x W, P points:
+
+    frames              [F] int64
+    semantic            [F,H,W] uint8   range-image labels (255: ignore, outside the camera view)
+    instance            [F,H,W] uint32  element id (XD-MAP) or detection id + 1 (baselines), 0 = none
+    semantic_undilated  [F,H,W] uint8   XD-MAP without the dilation (zeros for baselines)
+    point_offsets       [F+1] int64     frame k's points are point_*[offsets[k]:offsets[k+1]]
+    point_semantic      [P] uint8, point_instance [P] uint32: per point of the raw scan, in its order
+    """
+
+    variant: str
+    sequence: str
+    frames: np.ndarray
+    semantic: np.ndarray
+    instance: np.ndarray
+    semantic_undilated: np.ndarray
+    point_offsets: np.ndarray
+    point_semantic: np.ndarray
+    point_instance: np.ndarray
+
+    def __post_init__(self):
+        F = len(self.frames)
+        shapes = {self.semantic.shape, self.instance.shape, self.semantic_undilated.shape}
+        if len(shapes) != 1 or self.semantic.shape[0] != F or len(self.point_offsets) != F + 1:
+            raise ValueError(f"labels {self.variant} {self.sequence}: arrays disagree: {F} frames, images "
+                             f"{sorted(shapes)}, {len(self.point_offsets)} offsets (expected F, [F,H,W] and F + 1)")
+        if self.point_offsets[-1] != len(self.point_semantic) or len(self.point_semantic) != len(self.point_instance):
+            raise ValueError(f"labels {self.variant} {self.sequence}: {self.point_offsets[-1]} points by the offsets, "
+                             f"{len(self.point_semantic)} semantic and {len(self.point_instance)} instance labels")
+
+    def points(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(semantic [N], instance [N]) of the k-th rendered frame's points."""
+        lo, hi = self.point_offsets[k], self.point_offsets[k + 1]
+        return self.point_semantic[lo:hi], self.point_instance[lo:hi]
+
+    def index(self, frame: int) -> int:
+        """Position of a frame among the rendered ones."""
+        hits = np.flatnonzero(self.frames == frame)
+        if len(hits) == 0:
+            raise KeyError(f"labels {self.variant} {self.sequence}: frame {frame} was not rendered")
+        return int(hits[0])
+
+
+_LABEL_ARRAYS = {"frames": ("int64", 1), "semantic": ("uint8", 3), "instance": ("uint32", 3),
+                 "semantic_undilated": ("uint8", 3), "point_offsets": ("int64", 1), "point_semantic": ("uint8", 1),
+                 "point_instance": ("uint32", 1)}
+
+
+def save_labels(path: str | Path, labels: SequenceLabels) -> None:
+    _save_arrays(path, {"artifact": "labels", "variant": labels.variant, "sequence": labels.sequence},
+                 {name: getattr(labels, name) for name in _LABEL_ARRAYS})
+
+
+def load_labels(path: str | Path, **expect: str) -> SequenceLabels:
+    keys, arrays = _load_arrays(path, "labels", ("variant", "sequence"), _LABEL_ARRAYS, expect)
+    try:
+        return SequenceLabels(**keys, **{name: arrays[name] for name in _LABEL_ARRAYS})
+    except ValueError as err:
+        raise ArtifactError(path, "arrays", "consistent frame and point counts", str(err)) from err
+
+
+@dataclass(frozen=True, eq=False)
+class NetworkInputs:
+    """Range-image inputs of a LiDAR network for F frames of one sequence (inputs.npz):
+
+    frames    [F] int64
+    channels  [F,C,H,W] float16  range, x, y, z (m, LiDAR frame), intensity; 0 where no return
+    valid     [F,H,W] bool       pixels that hold a return
+    Deskewed to the trigger pose (motion_compensation) or as measured.
+    """
+
+    sequence: str
+    motion_compensation: bool
+    frames: np.ndarray
+    channels: np.ndarray
+    valid: np.ndarray
+
+    def __post_init__(self):
+        F = len(self.frames)
+        if self.channels.shape[0] != F or self.valid.shape != (F, *self.channels.shape[2:]):
+            raise ValueError(f"inputs {self.sequence}: {F} frames, channels {self.channels.shape}, valid "
+                             f"{self.valid.shape} (expected [F,C,H,W] and [F,H,W])")
+
+
+_INPUT_ARRAYS = {"frames": ("int64", 1), "channels": ("float16", 4), "valid": ("bool", 3)}
+
+
+def save_inputs(path: str | Path, inputs: NetworkInputs) -> None:
+    _save_arrays(path, {"artifact": "inputs", "sequence": inputs.sequence,
+                        "mc": "mc" if inputs.motion_compensation else "nomc"},
+                 {name: getattr(inputs, name) for name in _INPUT_ARRAYS})
+
+
+def load_inputs(path: str | Path, **expect: str) -> NetworkInputs:
+    keys, arrays = _load_arrays(path, "inputs", ("sequence", "mc"), _INPUT_ARRAYS, expect)
+    try:
+        return NetworkInputs(keys["sequence"], keys["mc"] == "mc", **{name: arrays[name] for name in _INPUT_ARRAYS})
+    except ValueError as err:
+        raise ArtifactError(path, "arrays", "consistent frame counts and image sizes", str(err)) from err
+
+
+# ---------------------------------------------------------------------------------------- the city
+
+_CITY_TABLES = {
+    "nodes": ("node", "i", "j", "x", "y"),
+    "edges": ("edge", "a", "b", "length"),
+    "roads": ("edge", "k", "x", "y"),
+    "objects": ("id", "kind", "label", "instance", "shape", "x", "y", "z", "radius", "height", "width", "length", "yaw"),
+    "moving": ("id", "edge", "s0", "speed", "direction", "length", "width", "height"),
+}
+
+
+def save_city(folder: str | Path, city: City) -> None:
+    """The city folder, atomically: city.yaml (its name and parameters: loading needs no config)
+    and its tables as Parquet."""
+    roads = pd.concat([pd.DataFrame({"edge": e, "k": np.arange(len(p)), "x": p[:, 0], "y": p[:, 1]})
+                       for e, p in sorted(city.polylines.items())], ignore_index=True)
+    parts = {"nodes": city.nodes, "edges": city.edges, "roads": roads, "objects": city.objects, "moving": city.moving}
+    params = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(city.params).items()}
+    with io.atomic_dir(folder) as tmp:
+        io.save_yaml(tmp / "city.yaml", {"artifact": "city", "name": city.name, "params": params})
+        for name, table in parts.items():
+            io.save_parquet(tmp / f"{name}.parquet", table[list(_CITY_TABLES[name])])
+
+
+def load_city(folder: str | Path) -> City:
+    folder = Path(folder)
+    try:
+        meta = yaml.safe_load((folder / "city.yaml").read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ArtifactError(folder / "city.yaml", "file", "the city's name and parameters (YAML)", str(err)) from err
+    if not isinstance(meta, dict) or meta.get("artifact") != "city":
+        raise ArtifactError(folder / "city.yaml", "artifact", "a city artifact", repr(meta))
+    try:
+        params = CityParams(**{**meta["params"], "building_height_m": tuple(meta["params"]["building_height_m"])})
+    except (KeyError, TypeError) as err:
+        raise ArtifactError(folder / "city.yaml", "params", "every CityParams field", repr(err)) from err
+    read = {}
+    for name, columns in _CITY_TABLES.items():
+        path = folder / f"{name}.parquet"
+        try:
+            read[name] = pd.read_parquet(path)
+        except (OSError, pa.ArrowException) as err:
+            raise ArtifactError(path, "file", f"the city's {name} table", str(err)) from err
+        missing = [c for c in columns if c not in read[name].columns]
+        if missing:
+            raise ArtifactError(path, missing[0], f"the columns {list(columns)}", "missing")
+    polylines = {int(e): g.sort_values("k")[["x", "y"]].to_numpy() for e, g in read["roads"].groupby("edge")}
+    return City(str(meta["name"]), params, read["nodes"], read["edges"], polylines, read["objects"], read["moving"])
+
+
+# ------------------------------------------------------------------------------- config and tables
+
+def save_config(path: str | Path, config: dict) -> None:
+    """The effective configuration (validated, defaults filled in) beside the results."""
+    io.save_yaml(path, dict(config))
+
+
+def save_table(table: pd.DataFrame, csv: str | Path, md: str | Path, digits: int = 3) -> None:
+    """A result table as CSV and GitHub Markdown (floats with ``digits`` decimals)."""
+    with io.atomic_path(csv) as tmp:
+        table.to_csv(tmp, index=False)
+    with io.atomic_path(md) as tmp:
+        tmp.write_text(tables.markdown(table, digits))
+
+
+def save_table_tex(table: pd.DataFrame, tex: str | Path, digits: int = 2, caption: str = "") -> None:
+    """A paper table as a booktabs LaTeX table."""
+    with io.atomic_path(tex) as tmp:
+        tmp.write_text(tables.latex(table, digits, caption))

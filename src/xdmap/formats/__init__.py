@@ -1,0 +1,1 @@
+"""The label formats of the ecosystem: SemanticKITTI (points) and COCO panoptic (images)."""

@@ -1,0 +1,195 @@
+"""Typed artifacts: round trips, the identity every file records, and named errors for files of
+another kind, a wrong or missing column or array, a corrupt or missing file."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from xdmap import artifacts
+from xdmap.artifacts import ArtifactError
+from xdmap.metrics.panoptic import PanopticQuality
+from xdmap.metrics.semantic import ConfusionMatrix
+
+
+def _poses(n: int = 4) -> pd.DataFrame:
+    table = pd.DataFrame({name: np.zeros(n) for name in artifacts.POSES.names})
+    table["frame"], table["t"], table["qw"] = np.arange(n), 0.1 * np.arange(n), 1.0
+    table["x"] = np.arange(n) * 1.5
+    table["motion"] = ["start"] + ["lidar"] * (n - 1)
+    return artifacts.POSES.conform(table)
+
+
+def _md5(path) -> str:
+    return hashlib.md5(path.read_bytes()).hexdigest()
+
+
+def test_a_table_round_trips_with_its_identity_and_the_same_bytes(tmp_path):
+    a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
+    artifacts.POSES.save(a, _poses(), sequence="s1")
+    artifacts.POSES.save(b, _poses(), sequence="s1")
+    assert _md5(a) == _md5(b)
+    pd.testing.assert_frame_equal(artifacts.POSES.load(a, sequence="s1"), _poses())
+    poses = artifacts.load_poses(a)
+    assert poses.sequence == "s1" and np.allclose(poses.track.at(np.array([0.15]))[0][0, 3], 2.25)
+    assert artifacts.load_tables(artifacts.POSES, [a])["s1"]["x"].tolist() == [0.0, 1.5, 3.0, 4.5]
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda t: t.drop(columns=["sigma_x"]), "field 'sigma_x': expected the poses columns"),
+    (lambda t: t.assign(extra=1.0), "field 'extra': expected the poses columns"),
+    (lambda t: t.assign(frame=["a", "b", "c", "d"]), "field 'columns': expected values of the types"),
+])
+def test_a_table_that_breaks_its_schema_is_not_written(tmp_path, change, message):
+    path = tmp_path / "poses.parquet"
+    with pytest.raises(ArtifactError, match=message):
+        artifacts.POSES.save(path, change(_poses()), sequence="s1")
+    assert not path.exists() and not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_reading_names_the_file_and_the_field(tmp_path):
+    path = tmp_path / "poses.parquet"
+    artifacts.POSES.save(path, _poses(), sequence="s1")
+    with pytest.raises(ArtifactError, match=r"poses.parquet: field 'artifact': expected a map artifact, found 'poses'"):
+        artifacts.MAP.load(path)
+    with pytest.raises(ArtifactError, match="field 'sequence': expected 's2', found 's1'"):
+        artifacts.POSES.load(path, sequence="s2")
+    # written by hand: a table without the record, one column of another type, one missing
+    pq.write_table(pa.Table.from_pandas(_poses(), preserve_index=False), path)
+    with pytest.raises(ArtifactError, match="field 'artifact': expected a poses artifact, found 'no xdmap record'"):
+        artifacts.POSES.load(path)
+    arrow = pa.Table.from_pandas(_poses().assign(t=np.arange(4, dtype=np.int64)), preserve_index=False)
+    pq.write_table(arrow.replace_schema_metadata({b"xdmap": b'{"artifact": "poses", "sequence": "s1"}'}), path)
+    with pytest.raises(ArtifactError, match="field 't': expected type double, found int64"):
+        artifacts.POSES.load(path)
+    arrow = pa.Table.from_pandas(_poses().drop(columns=["qw"]), preserve_index=False)
+    pq.write_table(arrow.replace_schema_metadata({b"xdmap": b'{"artifact": "poses", "sequence": "s1"}'}), path)
+    with pytest.raises(ArtifactError, match="field 'qw': expected a column of type double, found no such column"):
+        artifacts.POSES.load(path)
+    path.write_bytes(b"not parquet")
+    with pytest.raises(ArtifactError, match="field 'file': expected a Parquet poses table"):
+        artifacts.POSES.load(path)
+    with pytest.raises(ArtifactError, match="missing.parquet: field 'file': expected a poses table.*no such file"):
+        artifacts.POSES.load(tmp_path / "missing.parquet")
+
+
+def test_poses_with_bad_values_are_refused(tmp_path):
+    path = tmp_path / "poses.parquet"
+    artifacts.POSES.save(path, _poses().assign(t=[0.0, 0.2, 0.1, 0.3]), sequence="s1")
+    with pytest.raises(ArtifactError, match="field 't': expected strictly increasing times"):
+        artifacts.load_poses(path)
+    artifacts.POSES.save(path, _poses().assign(x=[0.0, np.nan, 1.0, 2.0]), sequence="s1")
+    with pytest.raises(ArtifactError, match="expected finite values"):
+        artifacts.load_poses(path)
+
+
+def test_a_sequence_column_must_agree_with_the_identity(tmp_path):
+    split = pd.DataFrame({"sequence": ["s1", "s2"], "city": "c", "frame": [0, 1], "t": [0.0, 0.1], "x": 0.0, "y": 0.0,
+                          "split": "train", "area": "", "evaluate": False})
+    with pytest.raises(ArtifactError, match="field 'sequence': expected 's1' in every row"):
+        artifacts.SPLIT.save(tmp_path / "split.parquet", split, sequence="s1")
+    with pytest.raises(ArtifactError, match="field 'sequence': expected 's1' in every row"):
+        artifacts.SPLIT.save(tmp_path / "split.parquet", split.assign(sequence="s2"), sequence="s1")
+    with pytest.raises(ArtifactError, match="identity"):
+        artifacts.SPLIT.save(tmp_path / "split.parquet", split.assign(sequence="s1"))
+
+
+def test_pairing_by_name_refuses_a_sequence_twice(tmp_path):
+    for name in ("a", "b"):
+        artifacts.POSES.save(tmp_path / f"{name}.parquet", _poses(), sequence="s1")
+    with pytest.raises(ArtifactError, match="each sequence once"):
+        artifacts.load_tables(artifacts.POSES, [tmp_path / "a.parquet", tmp_path / "b.parquet"])
+
+
+def _labels(sequence="s1") -> artifacts.SequenceLabels:
+    sem = np.zeros((2, 3, 4), np.uint8)
+    sem[0, 1, 1] = 1
+    return artifacts.SequenceLabels("xdmap_r50_f10_mc", sequence, np.array([3, 8]), sem, sem.astype(np.uint32),
+                                    sem, np.array([0, 2, 5]), np.arange(5, dtype=np.uint8),
+                                    np.zeros(5, np.uint32))
+
+
+def test_labels_round_trip_with_their_variant_and_sequence(tmp_path):
+    path = tmp_path / "labels.npz"
+    artifacts.save_labels(path, _labels())
+    again = tmp_path / "again.npz"
+    artifacts.save_labels(again, _labels())
+    assert _md5(path) == _md5(again)
+    loaded = artifacts.load_labels(path, variant="xdmap_r50_f10_mc")
+    assert (loaded.variant, loaded.sequence, loaded.frames.tolist()) == ("xdmap_r50_f10_mc", "s1", [3, 8])
+    assert loaded.points(1)[0].tolist() == [2, 3, 4] and loaded.index(8) == 1
+    with pytest.raises(ArtifactError, match="field 'variant': expected 'b1_r50_f10_mc'"):
+        artifacts.load_labels(path, variant="b1_r50_f10_mc")
+    with pytest.raises(ArtifactError, match="expected a inputs artifact, found 'labels'"):
+        artifacts.load_inputs(path)
+    with pytest.raises(ValueError, match="arrays disagree"):
+        artifacts.SequenceLabels("v", "s", np.array([1]), *[np.zeros((2, 3, 4), np.uint8)] * 3, np.array([0, 1]),
+                                 np.zeros(1, np.uint8), np.zeros(1, np.uint32))
+
+
+def test_an_archive_with_a_wrong_array_is_refused(tmp_path):
+    from xdmap import io
+
+    path = tmp_path / "labels.npz"
+    artifacts.save_labels(path, _labels())
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    io.save_npz(path, **{**arrays, "semantic": arrays["semantic"].astype(np.int64)})
+    with pytest.raises(ArtifactError, match="field 'semantic': expected uint8 with 3 dimension"):
+        artifacts.load_labels(path)
+    io.save_npz(path, **{k: v for k, v in arrays.items() if k != "point_offsets"})
+    with pytest.raises(ArtifactError, match="field 'point_offsets': expected a int64 array.*no such array"):
+        artifacts.load_labels(path)
+    path.write_bytes(b"PK garbage")
+    with pytest.raises(ArtifactError, match="field 'file': expected a readable NPZ labels archive"):
+        artifacts.load_labels(path)
+
+
+def test_records_round_trip_and_name_a_missing_field(tmp_path):
+    path = tmp_path / "q.json"
+    record = {"frames": 3, "length_m": 1.0, "ate_trans_rmse_m": 0.1, "rpe_pairs": 1, "rpe_trans_rmse_m": 0.01,
+              "rpe_rot_rmse_deg": 0.02, "median_sigma_xy_m": float("nan")}
+    artifacts.POSE_QUALITY.save(path, record, sequence="s1")
+    keys, loaded = artifacts.POSE_QUALITY.load_keyed(path)
+    assert keys == {"sequence": "s1"} and loaded["frames"] == 3 and np.isnan(loaded["median_sigma_xy_m"])
+    with pytest.raises(ArtifactError, match="field 'rpe_pairs': expected the pose_quality fields"):
+        artifacts.POSE_QUALITY.save(path, {k: v for k, v in record.items() if k != "rpe_pairs"}, sequence="s1")
+    path.write_text("{broken")
+    with pytest.raises(ArtifactError, match="q.json: field 'file': expected a JSON pose_quality record"):
+        artifacts.POSE_QUALITY.load(path)
+
+
+def test_label_quality_round_trips_and_pools_by_summing_counts(tmp_path):
+    def quality(tp):
+        cm = ConfusionMatrix().accumulate(np.array([1] * tp + [0]), np.array([1] * (tp + 1)))
+        pq = PanopticQuality()
+        pq.tp[1], pq.iou_sum[1] = tp, 0.8 * tp
+        return artifacts.LabelQuality({name: cm for name in artifacts.CONFUSIONS}, pq)
+
+    path = tmp_path / "quality.json"
+    artifacts.save_label_quality(path, quality(3), "xdmap_r50_f10_mc", "s1")
+    keys, loaded = artifacts.load_label_quality(path)
+    assert keys == {"variant": "xdmap_r50_f10_mc", "sequence": "s1"}
+    assert loaded.confusion["cm3d"].counts[1, 1] == 3 and loaded.panoptic.tp[1] == 3
+    pooled = artifacts.LabelQuality.pooled([loaded, quality(5)])
+    assert pooled.confusion["cm2d"].counts[1, 1] == 8 and pooled.confusion["cm2d"].counts[1, 0] == 2
+    assert pooled.panoptic.tp[1] == 8 and pooled.panoptic.iou_sum[1] == pytest.approx(6.4)
+
+
+def test_a_city_folder_loads_without_a_config(ci_config, tmp_path):
+    from xdmap.sim.drive import city_from_config
+
+    city = city_from_config("tiny", ci_config)
+    artifacts.save_city(tmp_path / "tiny", city)
+    loaded = artifacts.load_city(tmp_path / "tiny")
+    assert loaded.name == "tiny" and loaded.params == city.params
+    pd.testing.assert_frame_equal(loaded.objects, city.objects)
+    assert all(np.array_equal(loaded.polylines[e], p) for e, p in city.polylines.items())
+    (tmp_path / "tiny" / "city.yaml").write_text("artifact: city\nname: tiny\nparams: {nx: 3}\n")
+    with pytest.raises(ArtifactError, match="city.yaml: field 'params': expected every CityParams field"):
+        artifacts.load_city(tmp_path / "tiny")

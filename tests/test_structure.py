@@ -1,0 +1,119 @@
+"""The shape of the code: no import cycle inside a package, scripts that only wire artifacts,
+label rendering without the heavy libraries, an installed package that works outside the
+checkout."""
+
+from __future__ import annotations
+
+import ast
+import os
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO
+
+SRC = REPO / "src"
+
+
+def _module_imports() -> dict[str, set[str]]:
+    """xdmap module -> the xdmap modules it imports when it is imported (module level, not
+    TYPE_CHECKING blocks, not function bodies). ``from pkg import sub`` of a submodule needs
+    the submodule; of a name, the module that defines it."""
+    paths = {".".join(p.relative_to(SRC).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in (SRC / "xdmap").rglob("*.py")}
+    graph = {}
+    for name, path in paths.items():
+        found = set()
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                continue
+            if isinstance(node, ast.ImportFrom):
+                assert not node.level, f"{name}: relative import"
+                subs = [f"{node.module}.{a.name}" for a in node.names]
+                targets = [s for s in subs if s in paths] + ([node.module] if not all(s in paths for s in subs) else [])
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                continue
+            found |= {t for t in targets if t in paths and t != name}
+        graph[name] = found
+    return graph
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                return stack[stack.index(d):] + [d]
+            if d not in state and (found := visit(d)):
+                return found
+        state[m] = 2
+        stack.pop()
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (found := visit(m)):
+            return found
+    return None
+
+
+def test_no_import_cycle_anywhere_in_the_package():
+    graph = _module_imports()
+    assert "xdmap.detect.base" in graph and "xdmap.artifacts" in graph["xdmap.detect.base"]
+    assert _cycle(graph) is None, " -> ".join(_cycle(graph))
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) is None
+
+
+RESULT_READERS = re.compile(r"np\.load\(|pd\.read_parquet|pq\.read_table|read_csv|json\.load|yaml\.safe_load|(?<![.\w])open\(")
+
+
+@pytest.mark.parametrize("script", sorted((REPO / "workflow" / "scripts").glob("*.py")), ids=lambda p: p.name)
+def test_scripts_read_and_write_results_only_through_the_artifacts(script):
+    text = script.read_text()
+    assert not RESULT_READERS.search(text), f"{script.name} opens a file by hand"
+    assert "zip(" not in text, f"{script.name} pairs inputs by position"
+    code = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith(("#", '"""'))]
+    assert len(code) <= 20, f"{script.name}: {len(code)} lines; logic belongs in src/xdmap"
+    assert not re.search(r"^\s*(for|while|if|def|class)\b", text, re.M), f"{script.name} holds logic"
+
+
+def test_label_rendering_and_the_artifacts_import_neither_open3d_nor_gtsam_nor_torch():
+    code = ("import sys; import xdmap.artifacts, xdmap.render.sequence, xdmap.render.quality, "
+            "xdmap.render.label_figures, xdmap.render.export, xdmap.split; "
+            "print(sorted(m for m in ('open3d', 'gtsam', 'torch') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_the_installed_package_validates_configs_outside_the_checkout(tmp_path):
+    """Build the wheel, install it into a folder of its own and load a config from elsewhere:
+    the schema comes with the package."""
+    wheel_dir = tmp_path / "wheel"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--quiet",
+                    "-w", str(wheel_dir), str(REPO)], check=True, capture_output=True, text=True, timeout=300)
+    wheel = next(wheel_dir.glob("xdmap-*.whl"))
+    assert "xdmap/schemas/config.schema.yaml" in zipfile.ZipFile(wheel).namelist()
+    target = tmp_path / "site"
+    with zipfile.ZipFile(wheel) as zf:
+        zf.extractall(target)  # a wheel is a zip of the installed files
+    config = tmp_path / "mine.yaml"
+    config.write_text((REPO / "config" / "ci.yaml").read_text())
+    code = ("import xdmap, xdmap.config; assert xdmap.__file__.startswith(%r), xdmap.__file__; "
+            "print(xdmap.config.load_config('mine.yaml')['mapping']['facing']['min_points'])" % str(target))
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "5"
