@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from xdmap.geometry import se3
 
 if TYPE_CHECKING:
-    from xdmap.drive import RawDrive
+    from xdmap.drive import RawDrive, Scan
 
 
 def scale_motion(rel: np.ndarray, s: float | np.ndarray) -> np.ndarray:
@@ -99,10 +99,11 @@ def compensate(xyz: np.ndarray, t: np.ndarray, t_ref: float, track: PoseTrack,
     return np.einsum("nij,nj->ni", R, xyz) + p
 
 
-def scan_at_reference(drive: "RawDrive", frame: int, track: PoseTrack, mc: bool = True) -> np.ndarray:
-    """[N,3] float64 points of a frame's raw scan in the LiDAR frame of its trigger time: deskewed
-    with the track (mc, motion compensation on) or as measured (off)."""
-    scan = drive.scan(frame)
+def scan_at_reference(drive: "RawDrive", frame: int, track: PoseTrack, mc: bool = True,
+                      scan: "Scan | None" = None) -> np.ndarray:
+    """[N,3] float64 points of a frame's raw scan (loaded unless given) in the LiDAR frame of its
+    trigger time: deskewed with the track (mc, motion compensation on) or as measured (off)."""
+    scan = drive.scan(frame) if scan is None else scan
     if mc:
         return compensate(scan.xyz, scan.t, drive.trigger_time(frame), track, drive.meta.T_vehicle_lidar)
     return scan.xyz.astype(np.float64)

@@ -134,7 +134,8 @@ def sequence_inputs(drive: RawDrive, frames: list[int], track: PoseTrack, mc: bo
     H, W = drive.meta.lidar.shape
     chans, valid = [], []
     for frame in frames:
-        c, v = network_inputs(scan_at_reference(drive, frame, track, mc), drive.scan(frame).intensity, drive.meta.lidar)
+        scan = drive.scan(frame)
+        c, v = network_inputs(scan_at_reference(drive, frame, track, mc, scan), scan.intensity, drive.meta.lidar)
         chans.append(c.astype(np.float16))
         valid.append(v)
     return NetworkInputs(drive.meta.sequence, mc, np.array(frames, np.int64),
