@@ -153,11 +153,13 @@ class TableArtifact:
 
     def load_keyed(self, path: str | Path, **expect: str) -> tuple[dict[str, str], pd.DataFrame]:
         """(the keys the file records, the table), checked as :meth:`load`."""
-        keys = self.identity(path, **expect)
+        if not Path(path).is_file():
+            raise ArtifactError(path, "file", f"a {self.kind} table (.parquet)", "no such file")
         try:
             arrow = pq.read_table(path)
         except (pa.ArrowException, OSError) as err:
             raise ArtifactError(path, "file", f"a Parquet {self.kind} table", str(err)) from err
+        keys = _check_keys(path, self.kind, self.keys, _parquet_record(arrow.schema, path), expect)
         for name, typ in self.columns:
             if name not in arrow.schema.names:
                 raise ArtifactError(path, name, f"a column of type {typ}", "no such column")

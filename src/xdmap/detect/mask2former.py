@@ -31,6 +31,8 @@ MAPILLARY_CLASS_MAP = {
     "traffic sign (front)": "traffic_sign", "traffic sign (back)": "traffic_sign",
     "traffic sign": "traffic_sign", "traffic sign frame": "traffic_sign",
 }
+
+
 def map_labels(id2label: dict[int, str], class_map: dict[str, str], checkpoint: str) -> dict[int, int]:
     """Checkpoint label id -> our class id; raises DetectionError if none of our classes is found."""
     mapping = classnames.map_names(id2label, classnames.resolve(class_map, "detector.mask2former.class_map"))

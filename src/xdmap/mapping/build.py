@@ -61,7 +61,7 @@ def _row(element: int, label: int, fit: Fit, obs: list[Observation], ev: Evidenc
     row.update(element=element, **{"class": label}, shape=fit.shape, x=p["x"], y=p["y"], z=p["z"],
                n_detections=len(obs), n_views=len({o.frame for o in obs}), n_points=len(ev.points),
                n_rays=len(ev.rays), rms_points_m=fit.rms_points_m, rms_rays_px=fit.rms_rays_px,
-               sigma_x=s["x"], sigma_y=s["y"], sigma_z=s["z"])
+               sigma_x=s["x"], sigma_y=s["y"], sigma_z=s["z"], facing="")
     if fit.shape == "cylinder":
         row.update(radius=p["radius"], height=p["z_top"] - p["z"], tilt_x=p["tilt_x"], tilt_y=p["tilt_y"],
                    sigma_radius=s["radius"], sigma_height=float(np.hypot(s["z_top"], s["z"])))
@@ -170,9 +170,7 @@ def _reject(candidate: int, members: list[Observation], reason: str) -> dict:
 
 
 def _table(rows: list[dict]) -> pd.DataFrame:
-    table = pd.DataFrame(rows, columns=artifacts.MAP.names)
-    table["facing"] = ""
-    return artifacts.MAP.conform(table) if len(table) else artifacts.MAP.empty()
+    return artifacts.MAP.conform(pd.DataFrame(rows, columns=artifacts.MAP.names))
 
 
 def _rejected(rows: list[dict]) -> pd.DataFrame:

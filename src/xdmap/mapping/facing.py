@@ -111,7 +111,6 @@ def orient_signs(table: pd.DataFrame, cameras: dict[int, np.ndarray], drive: Raw
     """The map with each plate's yaw turned to its front and the evidence in ``facing``; cameras:
     element -> mean xy of the cameras that saw it."""
     table = table.copy()
-    table["facing"] = ""
     poles = table[table["class"] == labels.POLE]
     rows = np.flatnonzero((table["class"] == labels.TRAFFIC_SIGN).to_numpy())
     signs = table.iloc[rows]
