@@ -1,13 +1,14 @@
 # Default: the built-in synthetic city, sized so that `snakemake --cores 2` reproduces every
-# table on a 2-core CPU machine. Five sequences shaped like the paper's Table 1 at about a
-# tenth of its length; test areas only on the routes of seq1 and seq5, as in the paper.
+# table on a 2-core CPU machine. Six sequences at about a tenth of the paper's lengths; two
+# test areas, as in the paper (east on seq1 and seq5, west on seq2 and seq4): 88 evaluated
+# frames, and seq3 and seq6 drive the far east of the city, wholly or mostly training.
 # Every key and its meaning: workflow/schemas/config.schema.yaml (README: Config reference).
 profile: default
 seed: 2026
 
 cities:
   town:
-    grid: {nx: 5, ny: 4, block_m: 110, jitter_m: 6, curve_m: 10}
+    grid: {nx: 6, ny: 4, block_m: 110, jitter_m: 6, curve_m: 10}
     road: {lane_width_m: 3.5, parking_lane_m: 2.5, sidewalk_m: 4.0, curb_height_m: 0.12}
     density_per_km: {pole: 60, sign: 50, tree: 40, bollard: 30, parked_car: 20}
     traffic_lights: {junction_fraction: 0.7, mast_fraction: 0.4}
@@ -18,9 +19,10 @@ cities:
 sequences:
   seq1: {city: town, route: [[0, 0], [3, 0], [3, 2]], speed_mps: 10}
   seq2: {city: town, route: [[0, 3], [2, 3], [2, 2]], speed_mps: 9}
-  seq3: {city: town, route: [[4, 0], [4, 2], [3, 2]], speed_mps: 9}
+  seq3: {city: town, route: [[3, 3], [5, 3], [5, 1]], speed_mps: 9}
   seq4: {city: town, route: [[4, 3], [1, 3], [1, 2]], speed_mps: 11}
   seq5: {city: town, route: [[0, 3], [0, 1], [3, 1]], speed_mps: 10}
+  seq6: {city: town, route: [[5, 0], [5, 2], [3, 2], [3, 3], [2, 3]], speed_mps: 10}
 
 sensors:
   frame_rate_hz: 10
@@ -34,5 +36,6 @@ sensors:
 split:
   test_areas:
     - {name: east, city: town, polygon: [[280, 60], [380, 60], [380, 160], [280, 160]]}
+    - {name: west, city: town, polygon: [[40, 270], [165, 270], [165, 390], [40, 390]]}
   buffer_m: 100
   eval_every: 5
