@@ -25,12 +25,15 @@ and what was found. Aggregating rules pair their inputs by that recorded identit
 | labels/{variant}/{seq}/labels.npz     | save_labels                | load_labels                |
 | labels/{variant}/{seq}/quality.json   | save_label_quality         | load_label_quality         |
 | inputs/{mc}/{seq}/inputs.npz          | save_inputs                | load_inputs                |
+| models/{task}/{variant}/seed{k}/model.pt | save_model              | load_model                 |
+| metrics/{task}/{variant}.json         | save_model_metrics         | load_model_metrics         |
 | tables/*.csv, *.md, *.tex             | save_table, save_table_tex | (people, pandas)           |
 
 End products in the formats of other tools have their writers beside the format:
 ``{seq}/map.ply`` (xdmap.mapping.export.save_ply), ``exports/{variant}/{seq}/``
-(xdmap.render.export.export_labels; read back by xdmap.formats), ``figures/*.png``
-(xdmap.figures.save).
+(xdmap.render.export.export_labels; read back by xdmap.formats), ``predictions/{task}/{variant}/``
+(xdmap.learn.predictions; COCO panoptic and SemanticKITTI, read back by xdmap.formats),
+``figures/*.png`` (xdmap.figures.save).
 """
 
 from __future__ import annotations
@@ -604,3 +607,72 @@ def save_table_tex(table: pd.DataFrame, tex: str | Path, digits: int = 2, captio
     """A paper table as a booktabs LaTeX table."""
     with io.atomic_path(tex) as tmp:
         tmp.write_text(tables.latex(table, digits, caption))
+
+
+# ------------------------------------------------------------------------------ models and metrics
+
+def save_model(path: str | Path, model, task: str, variant: str, seed: int, section: dict) -> None:
+    """A trained model (model.pt): its identity, the model config section it was built from, the
+    input normalisation, and the weights. torch.save, written atomically."""
+    import torch
+
+    record = {"artifact": "model", "task": task, "variant": variant, "seed": int(seed), "model": section,
+              "normalisation": model.norm.to_dict(), "state_dict": model.net.state_dict()}
+    with io.atomic_path(path) as tmp:
+        torch.save(record, tmp)
+
+
+def load_model(path: str | Path, device: str = "cpu", **expect: str):
+    """(identity {task, variant, seed}, the model in eval mode: xdmap.learn.models.RangeModel or PointModel)."""
+    import torch
+
+    from xdmap.learn.data import Normalisation
+    from xdmap.learn.models import build
+
+    try:
+        record = torch.load(path, map_location=device, weights_only=False)
+    except FileNotFoundError:
+        raise ArtifactError(path, "file", "a model checkpoint (model.pt)", "no such file") from None
+    except Exception as err:  # torch raises several kinds on a corrupt file
+        raise ArtifactError(path, "file", "a readable torch checkpoint", f"{type(err).__name__}: {err}") from err
+    if not isinstance(record, dict):
+        raise ArtifactError(path, "file", "a model record", type(record).__name__)
+    _check_keys(path, "model", ("task", "variant"), record, expect)
+    try:
+        model = build(record["task"], record["model"], Normalisation.from_dict(record["normalisation"]), device)
+        model.net.load_state_dict(record["state_dict"])
+    except (KeyError, RuntimeError, ValueError) as err:
+        raise ArtifactError(path, "state_dict", "weights of the model its config builds", str(err)[:300]) from err
+    model.net.eval()
+    return {"task": record["task"], "variant": record["variant"], "seed": record["seed"]}, model
+
+
+def save_loss_curve(path: str | Path, history: list[dict]) -> None:
+    """loss.csv: step, loss, lr, seconds (since the job started or resumed) per training step."""
+    with io.atomic_path(path) as tmp:
+        pd.DataFrame(history, columns=["step", "loss", "lr", "seconds"]).to_csv(tmp, index=False)
+
+
+_MODEL_METRICS = RecordArtifact("model_metrics", ("reference_variant", "counts", "summary"), keys=("task", "variant"))
+
+
+def save_model_metrics(path: str | Path, metrics, reference_variant: str) -> None:
+    """results/metrics/{task}/{variant}.json: per reference (truth, protocol), the per-frame
+    counts of every seed's model and the summary (xdmap.learn.experiments.ModelMetrics)."""
+    record = {"reference_variant": reference_variant,
+              "counts": {ref: [c.to_dict() for c in per_seed] for ref, per_seed in metrics.counts.items()},
+              "summary": metrics.summary}
+    _MODEL_METRICS.save(path, record, task=metrics.task, variant=metrics.variant)
+
+
+def load_model_metrics(path: str | Path, **expect: str):
+    """The ModelMetrics of one (task, variant) and the reference variant of its protocol scores."""
+    from xdmap.learn.experiments import ModelMetrics
+    from xdmap.metrics.scores import FrameCounts
+
+    keys, record = _MODEL_METRICS.load_keyed(path, **expect)
+    try:
+        counts = {ref: [FrameCounts.from_dict(c) for c in per_seed] for ref, per_seed in record["counts"].items()}
+    except (KeyError, TypeError, ValueError) as err:
+        raise ArtifactError(path, "counts", "per-frame confusion (and panoptic) counts per seed", repr(err)) from err
+    return ModelMetrics(keys["task"], keys["variant"], counts, record["summary"]), record["reference_variant"]

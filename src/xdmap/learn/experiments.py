@@ -1,0 +1,202 @@
+"""The paper's Tables 2 and 3 from the models' metrics, beside its published values, and the
+claims table with a verdict per claim (DESIGN section 7).
+
+Tables: the paper's rows exactly (shared/paper/table2_2d.csv and table3_3d.csv, shipped as
+package data in xdmap/paper/), each with our seed-averaged scores, the bootstrap interval of
+the headline score, the number of seeds, and the paper's value beside each of ours
+(``paper_<metric>``). A row whose variant was not trained has empty scores.
+
+Claims: each is a linear combination of scores (a delta between two variants, or a delta of
+deltas), with margin m:
+  - ">" claims (A beats B by more than m; m = 10 points for "much better", else 0);
+  - "close" claims (|A - B| <= m, m = 2 points).
+Its uncertainty is the interval I = value +- w, w = max(2 sigma, half the paired bootstrap
+interval over frames), sigma = sqrt(sum c_i^2 s_i^2 / n_i) from the seed standard deviations
+s_i of the terms (a term trained with one seed takes the pooled seed std of its task and metric,
+from the variants trained with several). Verdict: ">" reproduced if I lies above m, refuted if
+below, else inconclusive; "close" reproduced if I lies within [-m, m], refuted if wholly
+outside, else inconclusive.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+import pandas as pd
+
+from xdmap.metrics.scores import PANOPTIC_SCORES, SEMANTIC_SCORES, FrameCounts, combination, scores
+from xdmap.variants import Variant
+
+METHOD = {"XD-B1": "b1", "XD-B2": "b2", "XD-MAP": "xdmap"}
+KEY = ("group", "method", "range_m", "rate_hz", "motion_comp")
+
+
+def paper_table(name: str) -> pd.DataFrame:
+    """A published table (table2_2d, table3_3d) from the package data."""
+    with resources.files("xdmap.paper").joinpath(f"{name}.csv").open() as f:
+        return pd.read_csv(f)
+
+
+def row_variant(row) -> str:
+    return Variant(METHOD[row["method"]], int(row["range_m"]), float(row["rate_hz"]),
+                   row["motion_comp"] == "on").name
+
+
+@dataclass(eq=False)
+class ModelMetrics:
+    """One task's metrics of one variant: per reference, the per-frame counts of each seed."""
+
+    task: str
+    variant: str
+    counts: dict[str, list[FrameCounts]]
+    summary: dict[str, dict]  # reference -> metric -> {mean, seed_std, ci_low, ci_high, seeds}
+
+
+def _fill(table: pd.DataFrame, metrics: dict[tuple[str, str], ModelMetrics], columns: dict[str, str],
+          reference: str, headline: tuple[str, ...]) -> pd.DataFrame:
+    """table with our scores (columns: metric -> task) beside the paper's."""
+    out = []
+    for _, row in table.iterrows():
+        variant = row_variant(row)
+        r = {k: row[k] for k in table.columns if k not in columns}
+        r["variant"] = variant
+        seeds = []
+        for metric, task in columns.items():
+            m = metrics.get((task, variant))
+            s = m.summary[reference][metric] if m is not None and reference in m.summary else None
+            r[metric] = s["mean"] if s else np.nan
+            if metric in headline:
+                r[f"{metric}_ci"] = f"[{s['ci_low']:.1f}, {s['ci_high']:.1f}]" if s else ""
+            if s:
+                seeds.append(len(s["seeds"]))
+        r["seeds"] = min(seeds) if seeds else 0
+        for metric in columns:
+            r[f"paper_{metric}"] = float(row[metric])
+        out.append(r)
+    return pd.DataFrame(out)
+
+
+def table2(metrics: dict[tuple[str, str], ModelMetrics], reference: str = "truth") -> pd.DataFrame:
+    columns = {m: "semantic2d" for m in SEMANTIC_SCORES} | {m: "panoptic2d" for m in ("SQ_th", "RQ_th", "PQ_th")}
+    return _fill(paper_table("table2_2d"), metrics, columns, reference, ("mIoU", "PQ_th"))
+
+
+def table3(metrics: dict[tuple[str, str], ModelMetrics], reference: str = "truth") -> pd.DataFrame:
+    return _fill(paper_table("table3_3d"), metrics, {m: "semantic3d" for m in SEMANTIC_SCORES}, reference, ("mIoU",))
+
+
+def table_variants(task: str) -> list[str]:
+    """The variants the paper's tables hold for a task, in table order, once each."""
+    table = paper_table("table3_3d" if task == "semantic3d" else "table2_2d")
+    return list(dict.fromkeys(row_variant(r) for _, r in table.iterrows()))
+
+
+# ------------------------------------------------------------------------------------------ claims
+
+@dataclass(frozen=True)
+class Claim:
+    claim: str
+    metric: str  # "2D mIoU", "PQ_th", "3D mIoU"
+    terms: tuple[tuple[float, str, str], ...]  # (coefficient, task, variant)
+    relation: str  # ">" or "close"
+    margin: float
+    paper: float  # the paper's value of the same combination
+
+
+METRICS = {"2D mIoU": ("semantic2d", "mIoU"), "PQ_th": ("panoptic2d", "PQ_th"), "3D mIoU": ("semantic3d", "mIoU")}
+_PAPER = {"semantic2d": ("table2_2d", "mIoU"), "panoptic2d": ("table2_2d", "PQ_th"), "semantic3d": ("table3_3d", "mIoU")}
+MUCH = 10.0
+CLOSE = 2.0
+
+
+def _paper_value(task: str, variant: str) -> float:
+    name, col = _PAPER[task]
+    t = paper_table(name)
+    hits = [float(r[col]) for _, r in t.iterrows() if row_variant(r) == variant]
+    return hits[0] if hits else float("nan")
+
+
+def claims_list() -> list[Claim]:
+    """The paper's claims, per metric (see the module doc for margins)."""
+    out = []
+
+    def add(text, metric, terms, relation="> ", margin=0.0):
+        task = METRICS[metric][0]
+        full = tuple((c, task if t is None else t, v) for c, t, v in terms)
+        paper = sum(c * _paper_value(t, v) for c, t, v in full)
+        out.append(Claim(text, metric, full, relation.strip(), margin, paper))
+
+    for metric in METRICS:
+        three_d = metric == "3D mIoU"
+        add("XD-MAP >> B2 (by >= 10 points)", metric, [(1, None, "xdmap_r50_f10_mc"), (-1, None, "b2_r50_f10_mc")],
+            margin=MUCH)
+        add("B2 > B1", metric, [(1, None, "b2_r50_f10_mc"), (-1, None, "b1_r50_f10_mc")])
+        for mc in ("mc",) if three_d else ("mc", "nomc"):
+            add(f"30 m > 50 m ({mc})", metric, [(1, None, f"xdmap_r30_f10_{mc}"), (-1, None, f"xdmap_r50_f10_{mc}")])
+            add(f"50 m > 70 m ({mc})", metric, [(1, None, f"xdmap_r50_f10_{mc}"), (-1, None, f"xdmap_r70_f10_{mc}")])
+        add("10 Hz > 0.5 Hz", metric, [(1, None, "xdmap_r50_f10_mc"), (-1, None, "xdmap_r50_f0p5_mc")])
+        add("2 Hz close to 10 Hz (within 2 points)", metric,
+            [(1, None, "xdmap_r50_f2_mc"), (-1, None, "xdmap_r50_f10_mc")], relation="close", margin=CLOSE)
+        add("MC on > MC off", metric, [(1, None, "xdmap_r50_f10_mc"), (-1, None, "xdmap_r50_f10_nomc")])
+    add("MC off costs more in 3D than in 2D", "3D mIoU",
+        [(1, "semantic3d", "xdmap_r50_f10_mc"), (-1, "semantic3d", "xdmap_r50_f10_nomc"),
+         (-1, "semantic2d", "xdmap_r50_f10_mc"), (1, "semantic2d", "xdmap_r50_f10_nomc")])
+    return out
+
+
+def pooled_seed_std(metrics: dict[tuple[str, str], ModelMetrics], task: str, metric: str,
+                    reference: str = "truth") -> float:
+    """The seed standard deviation of a task's metric pooled over the variants with >= 2 seeds."""
+    var, dof = 0.0, 0
+    for (t, _), m in metrics.items():
+        if t != task or reference not in m.counts or len(m.counts[reference]) < 2:
+            continue
+        values = np.array([scores(c)[metric] for c in m.counts[reference]])
+        values = values[np.isfinite(values)]
+        if len(values) > 1:
+            var += float(np.var(values, ddof=1)) * (len(values) - 1)
+            dof += len(values) - 1
+    return float(np.sqrt(var / dof)) if dof else float("nan")
+
+
+def verdict(relation: str, margin: float, low: float, high: float) -> str:
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return "inconclusive"
+    if relation == ">":
+        return "reproduced" if low > margin else "refuted" if high < margin else "inconclusive"
+    if low >= -margin and high <= margin:
+        return "reproduced"
+    return "refuted" if low > margin or high < -margin else "inconclusive"
+
+
+def claims_table(metrics: dict[tuple[str, str], ModelMetrics], reference: str = "truth", samples: int = 1000,
+                 seed: int = 0) -> pd.DataFrame:
+    """One row per claim whose variants were all trained (others are listed as not run)."""
+    rows = []
+    for claim in claims_list():
+        metric = METRICS[claim.metric][1]
+        models = [metrics.get((t, v)) for _, t, v in claim.terms]
+        row = {"claim": claim.claim, "metric": claim.metric, "relation": claim.relation, "margin": claim.margin,
+               "paper_delta": claim.paper}
+        if any(m is None or reference not in m.counts for m in models):
+            missing = sorted({f"{t}/{v}" for (_, t, v), m in zip(claim.terms, models) if m is None})
+            rows.append(row | {"delta": np.nan, "seed_spread": np.nan, "ci_low": np.nan, "ci_high": np.nan,
+                               "seeds": "", "verdict": "not run", "why": "not trained: " + ", ".join(missing)})
+            continue
+        comb = combination([(c, m.counts[reference]) for (c, _, _), m in zip(claim.terms, models)], metric,
+                           samples, seed)
+        var = 0.0
+        for (c, t, _), s, n in zip(claim.terms, comb["seed_std"], comb["n_seeds"]):
+            s = s if np.isfinite(s) else pooled_seed_std(metrics, t, metric, reference)
+            var += c * c * (s * s if np.isfinite(s) else np.nan) / n
+        sigma = float(np.sqrt(var)) if np.isfinite(var) else np.nan
+        half = (comb["ci_high"] - comb["ci_low"]) / 2.0
+        w = max(2 * sigma, half) if np.isfinite(sigma) else half
+        low, high = comb["value"] - w, comb["value"] + w
+        v = verdict(claim.relation, claim.margin, low, high)
+        rows.append(row | {"delta": comb["value"], "seed_spread": sigma, "ci_low": comb["ci_low"],
+                           "ci_high": comb["ci_high"], "seeds": "/".join(map(str, comb["n_seeds"])), "verdict": v,
+                           "why": f"interval [{low:.1f}, {high:.1f}] against margin {claim.margin:g}"})
+    return pd.DataFrame(rows)

@@ -1,0 +1,62 @@
+"""Saved predictions of the evaluated test frames, in the formats other tools read:
+results/predictions/{task}/{variant}/seed{k}/{seq}/
+
+- 2D (semantic and panoptic): COCO panoptic, ``panoptic.json`` + ``panoptic/{frame:06d}.png``
+  (xdmap.formats.coco_panoptic; semantic predictions hold one segment per class present);
+- 3D: SemanticKITTI, ``labels/{frame:06d}.label`` per scan, in the order of the raw scan's points,
+  with the learning map ``xdmap.yaml`` (xdmap.formats.semantickitti).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from xdmap import io
+from xdmap.formats import coco_panoptic, semantickitti
+from xdmap.learn.run import Prediction
+
+
+def write(folder: str | Path, task: str, per_seed: list[tuple[int, list[Prediction]]]) -> None:
+    """Every seed's predictions into ``folder`` (written whole, atomically)."""
+    with io.atomic_dir(folder) as tmp:
+        for k, preds in per_seed:
+            by_seq: dict[str, list[Prediction]] = {}
+            for p in preds:
+                by_seq.setdefault(p.sequence, []).append(p)
+            for seq, items in by_seq.items():
+                out = Path(tmp) / f"seed{k}" / seq
+                if task == "semantic3d":
+                    for p in items:
+                        with io.atomic_path(out / "labels" / f"{p.frame:06d}.label") as f:
+                            semantickitti.pack_label(p.semantic, np.zeros_like(p.semantic, np.uint32)).astype(
+                                "<u4").tofile(f)
+                    semantickitti.write_label_map(out, np.concatenate([p.semantic for p in items]))
+                else:
+                    coco_panoptic.write(out, np.array([p.frame for p in items]), np.stack([p.semantic for p in items]),
+                                        np.stack([p.instance for p in items]))
+
+
+def read_2d(folder: str | Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """{frame: (semantic [H,W] uint8 with 255 where void, instance [H,W] int64)} of one sequence's
+    COCO panoptic predictions, read as panopticapi reads them (segment id = R + 256 G + 256^2 B)."""
+    folder = Path(folder)
+    doc = json.loads((folder / "panoptic.json").read_text())
+    out = {}
+    for ann in doc["annotations"]:
+        ids = coco_panoptic.rgb_to_id(io.load_png(folder / "panoptic" / ann["file_name"]))
+        sem = np.full(ids.shape, 255, np.uint8)
+        inst = np.zeros(ids.shape, np.int64)
+        for seg in ann["segments_info"]:
+            m = ids == seg["id"]
+            sem[m] = seg["category_id"]
+            inst[m] = seg["id"] if seg["category_id"] != 0 else 0
+        out[int(ann["image_id"])] = (sem, inst)
+    return out
+
+
+def read_3d(folder: str | Path) -> dict[int, np.ndarray]:
+    """{frame: semantic [N] uint16} of one sequence's SemanticKITTI .label predictions."""
+    return {int(p.stem): semantickitti.read_label(p)[0] for p in sorted(Path(folder, "labels").glob("*.label"))}

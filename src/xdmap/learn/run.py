@@ -1,0 +1,175 @@
+"""Train one model (rule train) and evaluate a variant's models (rule evaluate).
+
+Training: the variant's training frames of every sequence (xdmap.learn.data), the normalisation
+from them, a fixed number of steps with batches drawn uniformly with replacement (the same
+number of steps for every variant: a lower sampling rate means fewer distinct samples), and
+the model, its normalisation, the effective training config and the loss curve written out.
+
+Evaluation: every evaluated test frame (split 'evaluate') of every sequence, each seed's model,
+against two references: the synthetic truth (per point of the scan; pixels through the
+projection index of the same deskew the inputs used), and the paper's protocol, whose reference
+is the XD-MAP labels of a named variant on those frames (training.reference_variant). Counts are
+kept per frame, so the scores carry a bootstrap interval (xdmap.metrics.scores).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from xdmap import labels, seeding
+from xdmap.artifacts import NetworkInputs, SequenceLabels
+from xdmap.drive import RawDrive
+from xdmap.learn import data
+from xdmap.learn.data import AugmentParams, Normalisation, PointSet, RangeSet, TrainingDataError
+from xdmap.learn.models import TASKS_2D, build, check_task
+from xdmap.learn.train import TrainParams, fit, step_rng
+from xdmap.metrics.panoptic import PanopticQuality
+from xdmap.metrics.scores import FrameCounts
+from xdmap.metrics.semantic import ConfusionMatrix
+from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.render.range_image import project_points
+from xdmap.split import TRAIN
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceData:
+    """What training and evaluation read of one sequence (the drive and track only for 3D and
+    for evaluation; the labels are the variant's, or the reference variant's for evaluation)."""
+
+    inputs: NetworkInputs
+    labels: SequenceLabels
+    split: pd.DataFrame
+    drive: RawDrive | None = None
+    track: PoseTrack | None = None
+
+
+def model_seed(master_seed: int, task: str, seed_index: int) -> int:
+    """The seed of the seed_index-th model of a task: the same for every variant (common random
+    numbers: the variants of a comparison start from the same initial weights)."""
+    return int(seeding.rng(master_seed, "train", task, seed_index).integers(2**31))
+
+
+@dataclass(frozen=True, eq=False)
+class TrainedModel:
+    model: object  # RangeModel | PointModel
+    history: list[dict]
+    n_samples: int
+    seed: int
+    train: TrainParams  # as run (steps from epochs, if given)
+
+
+def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], train: TrainParams,
+                augment: AugmentParams, model_section: dict, seed: int, state: Path, device: str = "cpu",
+                threads: int = 1) -> TrainedModel:
+    """Train one model of a task on a variant's training frames (see the module doc)."""
+    import torch
+
+    check_task(task)
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    frames = [data.training_frames(s.labels, s.split) for s in sequences]
+    n = sum(len(f) for f in frames)
+    if n == 0:
+        raise TrainingDataError(f"{task}: no training frame in {[s.labels.sequence for s in sequences]} "
+                                f"(labels of {sequences[0].labels.variant if sequences else '?'})")
+    norm = data.channel_statistics([(s.inputs, f) for s, f in zip(sequences, frames)])
+    train = train.for_frames(sum(int((s.split["split"] == TRAIN).sum()) for s in sequences))
+    if task in TASKS_2D:
+        dataset = RangeSet([(s.inputs, s.labels, f) for s, f in zip(sequences, frames)])
+    else:
+        dataset = PointSet([(s.drive, s.track, s.labels, f) for s, f in zip(sequences, frames)], variant_mc)
+    log.info("%s: %d training frames of %d sequences; %d steps at batch %d (%.1f passes)", task, len(dataset),
+             len(sequences), train.steps, train.batch_size, train.steps * train.batch_size / len(dataset))
+    torch.manual_seed(seed)
+    model = build(task, model_section, norm, device)
+    log.info("%s: %d parameters", task, sum(p.numel() for p in model.net.parameters()))
+
+    def batch_loss(step: int):
+        pick = step_rng(seed, "batch", step).integers(0, len(dataset), train.batch_size)
+        return model.batch_loss([dataset.sample(int(k)) for k in pick], step_rng(seed, "augment", step), augment)
+
+    groups = model.param_groups(train.lr, train.backbone_multiplier, train.weight_decay)
+    history = fit(model.net, groups, batch_loss, train, seed, state, device)
+    return TrainedModel(model, history, len(dataset), seed, train)
+
+
+# ------------------------------------------------------------------------------------- evaluation
+
+@dataclass(eq=False)
+class Prediction:
+    """One frame's prediction: semantic/instance [H,W] (2D) or semantic [N] (3D, instance None)."""
+
+    sequence: str
+    frame: int
+    semantic: np.ndarray
+    instance: np.ndarray | None
+
+
+def _references(seq: SequenceData, frame: int, k_ref: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per point (semantic, instance) of both references for one frame of the scan."""
+    out = {}
+    if seq.drive.has_truth:
+        truth = seq.drive.truth_points(frame)
+        out["truth"] = (truth["semantic"], truth["instance"])
+    psem, pinst = seq.labels.points(k_ref)
+    out["protocol"] = (psem, pinst)
+    return out
+
+
+def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[SequenceData],
+                    panoptic_min_points: int = 1) -> tuple[dict[str, list[FrameCounts]], list[list[Prediction]]]:
+    """Counts per frame for each reference ({reference: [FrameCounts per model]}) and the
+    predictions of each model; ``sequences`` carry the reference variant's labels."""
+    check_task(task)
+    counts: dict[str, list[FrameCounts]] = {}
+    predictions: list[list[Prediction]] = []
+    for model in models:
+        per_ref: dict[str, tuple[list, list, list]] = {}
+        preds = []
+        for seq in sequences:
+            for frame in data.evaluated_frames(seq.split):
+                frame = int(frame)
+                scan = seq.drive.scan(frame)
+                xyz = scan_at_reference(seq.drive, frame, seq.track, variant_mc, scan)
+                refs = _references(seq, frame, seq.labels.index(frame))
+                if task in TASKS_2D:
+                    proj = project_points(xyz, seq.drive.meta.lidar)
+                    valid = proj.valid
+                    k = int(data.positions(seq.inputs.frames, [frame], f"inputs {seq.inputs.sequence}")[0])
+                    if not np.array_equal(seq.inputs.valid[k], valid):
+                        raise TrainingDataError(f"inputs {seq.inputs.sequence} frame {frame}: the network inputs' "
+                                                "returns differ from the scan's projection (inputs of another "
+                                                "deskew or drive?)")
+                    sem, inst = model.predict(seq.inputs.channels[k].astype(np.float32), valid)
+                    preds.append(Prediction(seq.inputs.sequence, frame, sem, inst))
+                    winner = proj.index[valid]
+                    p_sem, p_inst = sem[valid], inst[valid]
+                    refs = {name: (s[winner], i[winner]) for name, (s, i) in refs.items()}
+                else:
+                    p_sem = model.predict(xyz, scan.intensity)
+                    p_inst = None
+                    preds.append(Prediction(seq.drive.meta.sequence, frame, p_sem, None))
+                for name, (r_sem, r_inst) in refs.items():
+                    frames_, cms, pqs = per_ref.setdefault(name, ([], [], []))
+                    frames_.append((seq.drive.meta.sequence, frame))
+                    cms.append(ConfusionMatrix().accumulate(p_sem, r_sem))
+                    if task == "panoptic2d":
+                        pqs.append(PanopticQuality(min_points=panoptic_min_points).accumulate(p_sem, p_inst, r_sem,
+                                                                                              r_inst))
+        for name, (frames_, cms, pqs) in per_ref.items():
+            counts.setdefault(name, []).append(FrameCounts.collect(frames_, cms, pqs if task == "panoptic2d" else None))
+        predictions.append(preds)
+    return counts, predictions
+
+
+def ignore_share(predictions: list[Prediction]) -> float:
+    """Share of predicted ignore (255) labels: a model never predicts ignore, so this must be 0."""
+    n = sum(p.semantic.size for p in predictions)
+    return float(sum(int((p.semantic == labels.IGNORE).sum()) for p in predictions) / max(n, 1))
