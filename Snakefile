@@ -22,6 +22,7 @@ include: "workflow/rules/simulate.smk"
 include: "workflow/rules/poses.smk"
 include: "workflow/rules/mapping.smk"
 include: "workflow/rules/labels.smk"
+include: "workflow/rules/models.smk"
 
 
 rule all:

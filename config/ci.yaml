@@ -22,3 +22,45 @@ split:
     - {name: corner, city: tiny, polygon: [[120, 40], [170, 40], [170, 100], [120, 100]]}
   buffer_m: 20
   eval_every: 5
+
+# Every model of the paper's tables, at toy sizes: the DAG is the default's, run in minutes.
+training:
+  seeds: 2
+  bootstrap_samples: 200
+  semantic2d:
+    steps: 30
+    batch_size: 2
+    warmup_steps: 3
+    checkpoint_every: 10
+    model: &tiny
+      embedding_size: 8
+      hidden_sizes: [8, 16, 32, 32]
+      feature_size: 32
+      mask_feature_size: 16
+      encoder_layers: 1
+      encoder_feedforward_dim: 32
+      hidden_dim: 16
+      decoder_layers: 1
+      num_attention_heads: 2
+      dim_feedforward: 32
+      num_queries: 8
+      train_num_points: 512
+  panoptic2d:
+    steps: 30
+    batch_size: 2
+    warmup_steps: 3
+    checkpoint_every: 10
+    model: *tiny
+  semantic3d:
+    steps: 20
+    batch_size: 1
+    warmup_steps: 2
+    checkpoint_every: 10
+    model:
+      grid: [64, 64, 8]
+      init_size: 4
+      levels: 2
+      height_pool_levels: 1
+      point_mlp: [16, 32]
+      compress: 8
+      head_hidden: 16

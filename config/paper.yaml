@@ -30,3 +30,66 @@ split:
     - {name: east, city: metro, polygon: [[900, 180], [1140, 180], [1140, 300], [900, 300]]}
   buffer_m: 100
   eval_every: 5
+
+# The paper's training settings (for a GPU cluster): Mask2Former Swin-T, AdamW at base lr 1e-4 with
+# the backbone at 0.4x, poly schedule, 80k iterations at batch 10 (semantic) and 68k at batch 16
+# (panoptic); Cylinder3D at its published size, AdamW lr 1e-3, weight decay 0.01, 12 epochs at batch 16.
+training:
+  device: cuda
+  threads: 8
+  semantic2d:
+    steps: 80000
+    batch_size: 10
+    lr: 1.0e-4
+    backbone_multiplier: 0.4
+    weight_decay: 0.05
+    schedule: poly
+    warmup_steps: 0
+    checkpoint_every: 2000
+    log_every: 100
+    runtime_min: 2880
+    model: &swin_t
+      backbone: swin
+      embed_dim: 96
+      depths: [2, 2, 6, 2]
+      num_heads: [3, 6, 12, 24]
+      window_size: 7
+      drop_path_rate: 0.3
+      feature_size: 256
+      mask_feature_size: 256
+      encoder_layers: 6
+      encoder_feedforward_dim: 1024
+      hidden_dim: 256
+      decoder_layers: 9
+      num_attention_heads: 8
+      dim_feedforward: 2048
+      num_queries: 100
+      train_num_points: 12544
+  panoptic2d:
+    steps: 68000
+    batch_size: 16
+    lr: 1.0e-4
+    backbone_multiplier: 0.4
+    weight_decay: 0.05
+    schedule: poly
+    warmup_steps: 0
+    checkpoint_every: 2000
+    log_every: 100
+    runtime_min: 2880
+    model: *swin_t
+  semantic3d:
+    epochs: 12
+    batch_size: 16
+    lr: 1.0e-3
+    weight_decay: 0.01
+    schedule: constant
+    warmup_steps: 0
+    checkpoint_every: 500
+    log_every: 50
+    runtime_min: 2880
+    model:
+      grid: [480, 360, 32]
+      init_size: 32
+      point_mlp: [64, 128, 256, 256]
+      compress: 16
+      levels: 4

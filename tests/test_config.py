@@ -50,6 +50,44 @@ def test_typed_parameters_default_to_the_schema_defaults():
             assert f.default == section[f.name], f"{cls.__name__}.{f.name}: {f.default} != schema {section[f.name]}"
 
 
+def test_model_parameters_default_to_the_schema_defaults_and_paper_yaml_holds_the_papers():
+    import dataclasses
+
+    from xdmap.learn.cylinder3d import Cylinder3DParams
+    from xdmap.learn.data import AugmentParams
+    from xdmap.learn.range2d import PAPER, Mask2FormerParams
+    from xdmap.learn.train import TrainParams
+
+    raw = _raw()
+    raw.pop("training")  # ci.yaml sizes its own
+    training = validate_config(raw)["training"]
+    assert Mask2FormerParams.from_config(training["semantic2d"]["model"]) == Mask2FormerParams()
+    assert Cylinder3DParams.from_config(training["semantic3d"]["model"]) == Cylinder3DParams()
+    assert AugmentParams.from_config(training["augment"]) == AugmentParams()
+    for task in ("semantic2d", "panoptic2d", "semantic3d"):
+        p = TrainParams.from_config(training[task])
+        assert dataclasses.asdict(p) == {k: training[task][k] for k in dataclasses.asdict(p)}
+    paper = load_config(REPO / "config" / "paper.yaml")["training"]
+    assert Mask2FormerParams.from_config(paper["semantic2d"]["model"]) == PAPER
+    assert Mask2FormerParams.from_config(paper["panoptic2d"]["model"]) == PAPER
+    assert (paper["semantic2d"]["steps"], paper["semantic2d"]["batch_size"]) == (80000, 10)
+    assert (paper["panoptic2d"]["steps"], paper["panoptic2d"]["batch_size"]) == (68000, 16)
+    assert (paper["semantic2d"]["lr"], paper["semantic2d"]["backbone_multiplier"]) == (1e-4, 0.4)
+    assert (paper["semantic3d"]["epochs"], paper["semantic3d"]["batch_size"], paper["semantic3d"]["lr"],
+            paper["semantic3d"]["weight_decay"]) == (12, 16, 1e-3, 0.01)
+    c3d = Cylinder3DParams.from_config(paper["semantic3d"]["model"])
+    assert (c3d.grid.shape, c3d.init_size, c3d.point_mlp) == ((480, 360, 32), 32, (64, 128, 256, 256))
+
+
+def test_training_variants_must_be_rendered():
+    raw = _raw()
+    raw["labels"] = {"variants": ["xdmap_r50_f10_mc"]}
+    raw["training"] = {"semantic3d": {"variants": ["b2_r50_f10_mc"]}, "semantic2d": {"variants": []},
+                       "panoptic2d": {"variants": []}}
+    with pytest.raises(ConfigError, match=r"training.semantic3d.variants: b2_r50_f10_mc not in labels.variants"):
+        validate_config(raw)
+
+
 def test_paper_config_has_the_paper_sensor_sizes():
     cfg = load_config(REPO / "config" / "paper.yaml")
     assert (cfg["sensors"]["lidar"]["rows"], cfg["sensors"]["lidar"]["columns"]) == (128, 1812)

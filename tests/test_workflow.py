@@ -17,6 +17,7 @@ import yaml
 
 from tests.conftest import REPO
 from xdmap import artifacts, figures, io, labels
+from xdmap import workflow as targets
 from xdmap.config import load_config
 from xdmap.drive import RawDrive
 from xdmap.poses.quality import GOALS, pose_quality
@@ -46,7 +47,7 @@ def planned_jobs(output: str) -> dict[str, int]:
 PER_SEQUENCE = ("simulate_drive", "check_drive", "detect", "estimate_poses", "pose_quality", "split", "fit_map",
                 "map_quality", "reproject")
 GLOBAL = ("effective_config", "pose_table", "split_check", "map_table", "table1", "reprojection_table", "label_table",
-          "all")
+          "all", "model_tables", "prediction_figures")
 
 
 def expected_jobs(config: dict, sequences: int | None = None, cities: int | None = None,
@@ -60,6 +61,9 @@ def expected_jobs(config: dict, sequences: int | None = None, cities: int | None
     jobs.update({"render_labels": V * S, "label_quality": V * S, "export_labels": E * S, "network_inputs": 2 * S,
                  "build_city": C, "plot_city": len(config["cities"]), "label_figures": label_figures})
     jobs.update({rule: 1 for rule in GLOBAL})
+    # training and evaluation read every sequence: an edit anywhere retrains everything
+    jobs["train"] = len(targets.training_runs(config))
+    jobs["evaluate"] = len(targets.model_metrics(config))
     return {rule: n for rule, n in jobs.items() if n}
 
 
@@ -74,7 +78,7 @@ def run(tmp_path_factory):
 def test_outputs_are_exactly_the_expected_ones(run):
     assert sorted(p.name for p in (run / "results").iterdir()) == sorted(
         ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split_check.json",
-         "tables", "labels", "exports", "inputs"])
+         "tables", "labels", "exports", "inputs", "models", "metrics", "predictions"])
     for seq in ("ci_a", "ci_b"):
         assert sorted(p.name for p in (run / "results" / seq).iterdir()) == sorted(
             ["drive_summary.json", "detections.parquet", "poses.parquet", "pose_quality.json", "split.parquet",
@@ -83,10 +87,16 @@ def test_outputs_are_exactly_the_expected_ones(run):
     assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == sorted(
         [f"{name}.{ext}" for name in ("pose_quality", "map_quality", "reprojection", "label_quality")
          for ext in ("csv", "md")]
-        + ["table1.csv", "table1.md", "table1.tex"])
+        + ["table1.csv", "table1.md", "table1.tex"] + [Path(p).name for p in targets.model_table_outputs()])
     assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == [
-        "city_tiny.png", "instance_size_vs_distance.png", "label_overlays.png", "reprojection_ci_a.png",
-        "reprojection_ci_b.png", "split.png"]
+        "city_tiny.png", "instance_size_vs_distance.png", "label_overlays.png", "predictions.png",
+        "predictions_bev.png", "reprojection_ci_a.png", "reprojection_ci_b.png", "split.png"]
+    for task, variant, k in targets.training_runs(CI):  # the model folders hold these and no resume state
+        folder = run / "results" / "models" / task / variant / f"seed{k}"
+        assert sorted(p.name for p in folder.iterdir()) == ["loss.csv", "loss.png", "model.pt", "normalisation.yaml",
+                                                             "train_config.yaml"]
+    assert sorted(str(p.relative_to(run)) for p in (run / "results" / "metrics").rglob("*.json")) == sorted(
+        targets.model_metrics(CI))
     assert sorted(p.name for p in (run / "results" / "drives").iterdir()) == ["ci_a", "ci_b"]
     assert not list((run / "results").rglob("*.tmp*")), "temporary files left behind"
 
@@ -338,3 +348,147 @@ def test_config_typo_stops_the_workflow_before_any_job(tmp_path):
     assert result.returncode != 0
     assert "sensors.camera.widht: unknown key" in result.stdout + result.stderr
     assert not (tmp_path / "work" / "results").exists()
+
+
+# ------------------------------------------------------------------------------------------ models
+
+def test_models_record_their_training(run):
+    for task, variant, k in targets.training_runs(CI):
+        folder = run / "results" / "models" / task / variant / f"seed{k}"
+        cfg = yaml.safe_load((folder / "train_config.yaml").read_text())
+        section = CI["training"][task]
+        assert (cfg["task"], cfg["variant"], cfg["seed_index"]) == (task, variant, k)
+        assert cfg["train"]["steps"] == section["steps"] and cfg["model"] == section["model"]
+        assert cfg["device"] == "cpu" and cfg["training_frames"] > 0
+        curve = pd.read_csv(folder / "loss.csv")
+        assert curve["step"].tolist() == list(range(1, section["steps"] + 1)) and np.isfinite(curve["loss"]).all()
+        norm = yaml.safe_load((folder / "normalisation.yaml").read_text())
+        assert norm["channels"] == ["range", "x", "y", "z", "intensity"] and min(norm["std"]) > 0
+    # fixed steps across rates: the 2 Hz variant trains on fewer distinct frames, as many steps
+    f10 = yaml.safe_load((run / "results/models/semantic2d/xdmap_r50_f10_mc/seed0/train_config.yaml").read_text())
+    f2 = yaml.safe_load((run / "results/models/semantic2d/xdmap_r50_f2_mc/seed0/train_config.yaml").read_text())
+    assert f2["training_frames"] < f10["training_frames"] and f2["train"]["steps"] == f10["train"]["steps"]
+    # seeds differ, variants of one seed start alike (common random numbers)
+    a = yaml.safe_load((run / "results/models/semantic3d/b2_r50_f10_mc/seed0/train_config.yaml").read_text())
+    b = yaml.safe_load((run / "results/models/semantic3d/b2_r50_f10_mc/seed1/train_config.yaml").read_text())
+    c = yaml.safe_load((run / "results/models/semantic3d/xdmap_r50_f10_mc/seed0/train_config.yaml").read_text())
+    assert a["seed"] != b["seed"] and a["seed"] == c["seed"]
+
+
+def test_tables_2_and_3_hold_the_papers_rows_with_ours_and_the_papers_values(run):
+    from xdmap.learn.experiments import paper_table
+
+    for name, paper_name, metrics in (("table2", "table2_2d", ("IoU_Po", "IoU_TL", "IoU_TS", "mIoU", "SQ_th", "RQ_th",
+                                                                    "PQ_th")),
+                                      ("table3", "table3_3d", ("IoU_Po", "IoU_TL", "IoU_TS", "mIoU"))):
+        paper = paper_table(paper_name)
+        for suffix in ("", "_protocol"):
+            table = pd.read_csv(run / "results" / "tables" / f"{name}{suffix}.csv")
+            assert len(table) == len(paper)
+            assert table[["method", "range_m", "rate_hz", "motion_comp"]].equals(
+                paper[["method", "range_m", "rate_hz", "motion_comp"]])
+            for m in metrics:
+                assert table[f"paper_{m}"].tolist() == paper[m].tolist()
+                defined = table[m].dropna()  # NaN only where a class is absent from both sides (or no TP, for SQ)
+                assert ((defined >= 0) & (defined <= 100)).all(), (name, suffix, m)
+            assert table["mIoU"].notna().all() and (name == "table3" or table["PQ_th"].notna().all())
+            assert set(table["seeds"]) <= {1, 2}
+            assert (run / "results" / "tables" / f"{name}{suffix}.tex").read_text().count(r"\\") == len(paper) + 1
+        # a table's value is the seed mean of its metrics file
+        row = table[table["variant"] == "xdmap_r50_f10_mc"].iloc[0]
+        task = "semantic3d" if name == "table3" else "semantic2d"
+        m, ref = artifacts.load_model_metrics(run / "results" / "metrics" / task / "xdmap_r50_f10_mc.json")
+        assert ref == "xdmap_r50_f10_mc"
+        assert row["mIoU"] == pytest.approx(m.summary["protocol"]["mIoU"]["mean"], abs=1e-9)
+        assert len(m.summary["truth"]["mIoU"]["seeds"]) == 2
+    claims = pd.read_csv(run / "results" / "tables" / "claims.csv")
+    assert set(claims["verdict"]) <= {"reproduced", "refuted", "inconclusive"}
+    assert set(claims["metric"]) == {"2D mIoU", "PQ_th", "3D mIoU"} and len(claims) == 26
+    much = claims[claims["claim"].str.startswith("XD-MAP >>")]
+    assert much["paper_delta"].round(1).tolist() == [19.5, 19.5, 32.3]
+
+
+def test_a_metric_recomputed_from_the_saved_predictions(run):
+    """2D from the COCO panoptic PNGs and 3D from the SemanticKITTI .label files, against the truth,
+    as the metrics files score them."""
+    from xdmap.learn import predictions
+    from xdmap.metrics.semantic import ConfusionMatrix
+    from xdmap.motion import scan_at_reference
+    from xdmap.render.range_image import project_points
+
+    for task in ("semantic2d", "semantic3d"):
+        m, _ = artifacts.load_model_metrics(run / "results" / "metrics" / task / "xdmap_r50_f10_mc.json")
+        cm = ConfusionMatrix()
+        for seq in ("ci_a", "ci_b"):
+            folder = run / "results" / "predictions" / task / "xdmap_r50_f10_mc" / "seed0" / seq
+            split = artifacts.SPLIT.load(run / "results" / seq / "split.parquet")
+            evaluated = split.loc[split["evaluate"], "frame"].tolist()
+            if not evaluated:
+                assert not folder.exists()
+                continue
+            raw = RawDrive.open(run / "results" / "drives" / seq)
+            track = artifacts.load_poses(run / "results" / seq / "poses.parquet").track
+            preds = predictions.read_2d(folder) if task == "semantic2d" else predictions.read_3d(folder)
+            assert sorted(preds) == evaluated
+            for frame, pred in preds.items():
+                truth = raw.truth_points(frame)["semantic"]
+                if task == "semantic2d":
+                    proj = project_points(scan_at_reference(raw, frame, track, True), raw.meta.lidar)
+                    cm.accumulate(pred[0][proj.valid], truth[proj.index[proj.valid]])
+                else:
+                    cm.accumulate(pred, truth)
+        assert 100 * cm.miou() == pytest.approx(m.summary["truth"]["mIoU"]["seeds"][0], abs=1e-9)
+
+
+def test_predictions_equal_to_the_reference_score_100(run):
+    from xdmap.learn.jobs import load_sequences
+    from xdmap.learn.run import evaluate_models
+    from xdmap.metrics.scores import scores
+    from xdmap.motion import scan_at_reference
+    from xdmap.render.range_image import project_points
+
+    paths = targets.evaluation_inputs(CI, "panoptic2d", "xdmap_r50_f10_mc")
+    seqs = load_sequences(*([run / p for p in paths[k]] for k in ("inputs", "labels", "splits", "drives", "poses")))
+
+    class Oracle:
+        """Predicts the truth (or the reference labels) of the scan it is given, found by its channels."""
+
+        def __init__(self, use_truth: bool):
+            self.use_truth = use_truth
+
+        def predict(self, channels, valid):
+            for s in seqs:
+                for k, f in enumerate(s.inputs.frames):
+                    if np.array_equal(s.inputs.channels[k].astype(np.float32), channels):
+                        proj = project_points(scan_at_reference(s.drive, int(f), s.track, True), s.drive.meta.lidar)
+                        if self.use_truth:
+                            t = s.drive.truth_points(int(f))
+                            sem, inst = t["semantic"], t["instance"]
+                        else:
+                            sem, inst = s.labels.points(s.labels.index(int(f)))
+                        return (np.where(proj.valid, sem[proj.index], 0).astype(np.uint8),
+                                np.where(proj.valid, inst[proj.index], 0).astype(np.int32))
+            raise AssertionError("unknown frame")
+
+    for use_truth, ref in ((True, "truth"), (False, "protocol")):
+        counts, _ = evaluate_models("panoptic2d", True, [Oracle(use_truth)], seqs)
+        s = scores(counts[ref][0])
+        assert s["mIoU"] == 100 and s["PQ_th"] == 100 and s["SQ_th"] == 100, (ref, s)
+        assert len(counts[ref][0].frames) == sum(int(x.split["evaluate"].sum()) for x in seqs)
+
+
+def test_training_is_deterministic(run, tmp_path):
+    """Training one model again from the run's inputs gives the run's weights exactly."""
+    import torch
+
+    from xdmap.learn.jobs import train_job
+
+    task, variant = "semantic3d", "xdmap_r50_f10_mc"
+    paths = {k: [run / p for p in v] for k, v in targets.training_inputs(CI, variant).items()}
+    out = {name: str(tmp_path / f"m.{name}") for name in ("model", "normalisation", "config", "curve_csv")}
+    out["curve_png"] = str(tmp_path / "loss.png")
+    train_job(task, variant, 0, CI["training"], CI["seed"], paths["inputs"], paths["labels"], paths["splits"],
+              paths["drives"], paths["poses"], out)
+    again = torch.load(out["model"], weights_only=False)["state_dict"]
+    saved = torch.load(run / "results/models" / task / variant / "seed0/model.pt", weights_only=False)["state_dict"]
+    assert again.keys() == saved.keys() and all(torch.equal(again[k], saved[k]) for k in saved)

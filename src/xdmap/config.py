@@ -102,11 +102,30 @@ def _check_references(config: dict, source: str) -> None:
     if missing:
         raise ConfigError(f"{source}: labels.export: {', '.join(missing)} not in labels.variants "
                           "(expected variants that are rendered)")
+    _check_training(config, source)
     lidar = config["sensors"]["lidar"]
     if lidar["elevations_deg"] is None and lidar["fov_up_deg"] <= lidar["fov_down_deg"]:
         raise ConfigError(f"{source}: sensors.lidar.fov_up_deg: expected > fov_down_deg ({lidar['fov_down_deg']})")
     if lidar["max_range_m"] <= lidar["min_range_m"]:
         raise ConfigError(f"{source}: sensors.lidar.max_range_m: expected > min_range_m ({lidar['min_range_m']})")
+
+
+def _check_training(config: dict, source: str) -> None:
+    """Training variants must be rendered; the protocol's reference must be too when anything trains."""
+    training, rendered = config["training"], config["labels"]["variants"]
+    trained = False
+    for task in ("semantic2d", "panoptic2d", "semantic3d"):
+        variants = training[task]["variants"]
+        trained |= bool(variants)
+        missing = [v for v in variants if v not in rendered]
+        if missing:
+            raise ConfigError(f"{source}: training.{task}.variants: {', '.join(missing)} not in labels.variants "
+                              "(expected variants that are rendered)")
+        if len(set(variants)) != len(variants):
+            raise ConfigError(f"{source}: training.{task}.variants: a variant is listed twice ({variants})")
+    if trained and training["reference_variant"] not in rendered:
+        raise ConfigError(f"{source}: training.reference_variant: '{training['reference_variant']}' not in "
+                          "labels.variants (expected the XD-MAP variant whose test-frame labels are the reference)")
 
 
 def load_config(path: str | Path) -> dict[str, Any]:

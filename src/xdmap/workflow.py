@@ -56,4 +56,102 @@ def final_targets(config: dict) -> list[str]:
     targets += [f"results/inputs/{mc}/{seq}/inputs.npz" for mc in ("mc", "nomc") for seq in seqs]
     if figure_variants(config):
         targets += ["results/figures/label_overlays.png", "results/figures/instance_size_vs_distance.png"]
+    if any(config["training"][task]["variants"] for task in TASKS):
+        targets += model_table_outputs() + loss_curves(config)
+    if prediction_figure_variants(config):
+        targets += ["results/figures/predictions.png", "results/figures/predictions_bev.png"]
     return targets
+
+
+TASKS = ("semantic2d", "panoptic2d", "semantic3d")
+
+
+def model_seeds(config: dict, variant: str) -> int:
+    """How many seeds a variant's models are trained with: training.seeds for the key comparisons
+    (training.seed_variants), one otherwise."""
+    training = config["training"]
+    return training["seeds"] if variant in training["seed_variants"] else 1
+
+
+def training_runs(config: dict) -> list[tuple[str, str, int]]:
+    """(task, variant, seed index) of every model to train."""
+    return [(task, v, k) for task in TASKS for v in config["training"][task]["variants"]
+            for k in range(model_seeds(config, v))]
+
+
+def model_metrics(config: dict) -> list[str]:
+    return [f"results/metrics/{task}/{v}.json" for task in TASKS for v in config["training"][task]["variants"]]
+
+
+def model_files(config: dict, task: str, variant: str) -> list[str]:
+    return [f"results/models/{task}/{variant}/seed{k}/model.pt" for k in range(model_seeds(config, variant))]
+
+
+def loss_curves(config: dict) -> list[str]:
+    return [f"results/models/{t}/{v}/seed{k}/loss.png" for t, v, k in training_runs(config)]
+
+
+def training_inputs(config: dict, variant: str) -> dict[str, list[str]]:
+    """What a model of a variant trains on: every sequence's network inputs (the variant's MC),
+    labels, split, drive and poses."""
+    from xdmap.variants import Variant
+
+    mc = "mc" if Variant.parse(variant).motion_compensation else "nomc"
+    seqs = list(config["sequences"])
+    return {"inputs": [f"results/inputs/{mc}/{s}/inputs.npz" for s in seqs],
+            "labels": [f"results/labels/{variant}/{s}/labels.npz" for s in seqs],
+            "splits": [f"results/{s}/split.parquet" for s in seqs],
+            "drives": [f"results/drives/{s}" for s in seqs],
+            "poses": [f"results/{s}/poses.parquet" for s in seqs]}
+
+
+def evaluation_inputs(config: dict, task: str, variant: str) -> dict[str, list[str]]:
+    """What evaluating a variant's models reads: its models, and the inputs of the training
+    rule with the reference variant's labels (the paper's protocol) instead of its own."""
+    out = training_inputs(config, variant)
+    ref = config["training"]["reference_variant"]
+    out["labels"] = [f"results/labels/{ref}/{s}/labels.npz" for s in config["sequences"]]
+    out["models"] = model_files(config, task, variant)
+    return out
+
+
+MODEL_TABLES = ("table2", "table2_protocol", "table3", "table3_protocol")
+
+
+def model_table_outputs() -> list[str]:
+    return [f"results/tables/{t}.{ext}" for t in MODEL_TABLES for ext in ("csv", "md", "tex")] + \
+        ["results/tables/claims.csv", "results/tables/claims.md"]
+
+
+def prediction_figure_variants(config: dict) -> list[str]:
+    """The variants of the prediction figures (XD-MAP, then B2) among those with 2D semantic
+    models; empty (no figures) without an XD-MAP one."""
+    trained = config["training"]["semantic2d"]["variants"]
+    shown = [v for v in ("xdmap_r50_f10_mc", "b2_r50_f10_mc") if v in trained]
+    return shown if shown and shown[0] == "xdmap_r50_f10_mc" else []
+
+
+def prediction_figure_inputs(config: dict) -> dict[str, list[str]]:
+    shown = prediction_figure_variants(config)
+    seqs = list(config["sequences"])
+    out = {"inputs": [f"results/inputs/mc/{s}/inputs.npz" for s in seqs],
+           "labels": [f"results/labels/{v}/{s}/labels.npz" for v in shown for s in seqs],
+           "splits": [f"results/{s}/split.parquet" for s in seqs],
+           "drives": [f"results/drives/{s}" for s in seqs],
+           "poses": [f"results/{s}/poses.parquet" for s in seqs],
+           "predictions_2d": [f"results/predictions/semantic2d/{v}" for v in shown]}
+    if "xdmap_r50_f10_mc" in config["training"]["semantic3d"]["variants"]:
+        out["predictions_3d"] = ["results/predictions/semantic3d/xdmap_r50_f10_mc"]
+    return out
+
+
+def training_params(config: dict, task: str) -> dict:
+    """The config a training job reads: its task's section, the augmentations, device and threads
+    (only these, so that a change elsewhere, e.g. the number of seeds, retrains nothing)."""
+    t = config["training"]
+    return {task: t[task], "augment": t["augment"], "device": t["device"], "threads": t["threads"]}
+
+
+def evaluation_params(config: dict) -> dict:
+    t = config["training"]
+    return {k: t[k] for k in ("device", "threads", "reference_variant", "bootstrap_samples")}

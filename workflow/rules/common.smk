@@ -15,6 +15,8 @@ wildcard_constraints:
     city="|".join(config["cities"]),
     variant="|".join(config["labels"]["variants"]),
     mc="mc|nomc",
+    task="|".join(targets.TASKS),
+    seed=r"\d+",
 
 
 def final_targets():
@@ -51,3 +53,32 @@ def test_areas_of_city(wildcards):
 
 def test_areas_of_sequence(wildcards):
     return targets.test_areas(config, city_name_of(wildcards))
+
+
+def training_inputs(wildcards):
+    return targets.training_inputs(config, wildcards.variant)
+
+
+def training_params(wildcards):
+    return targets.training_params(config, wildcards.task)
+
+
+def evaluation_inputs(wildcards):
+    return targets.evaluation_inputs(config, wildcards.task, wildcards.variant)
+
+
+# resources of a training job: measured peaks (results/benchmarks/train) with headroom
+def training_mem_mb(wildcards):
+    return 6000 if wildcards.task == "semantic3d" else 4000
+
+
+def training_runtime(wildcards):
+    return config["training"][wildcards.task]["runtime_min"]
+
+
+def training_gpus(wildcards):
+    return 1 if config["training"]["device"] == "cuda" else 0
+
+
+def prediction_figure_inputs(wildcards):
+    return targets.prediction_figure_inputs(config)

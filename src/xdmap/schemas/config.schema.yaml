@@ -37,6 +37,7 @@ properties:
   mapping: {$ref: "#/$defs/mapping", default: {}}
   evaluation: {$ref: "#/$defs/evaluation", default: {}}
   labels: {$ref: "#/$defs/labels", default: {}}
+  training: {$ref: "#/$defs/training", default: {}}
 
 $defs:
   range2:
@@ -397,3 +398,144 @@ $defs:
       baseline_depth_percentile: {type: number, minimum: 0, maximum: 100, default: 30, description: "XD-B1: the depth of a mask, a percentile of its LiDAR depths."}
       b1_depth_margin_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "XD-B1: points within this range of the lifted mask take its label (m)."}
       panoptic_min_points: {type: integer, minimum: 1, default: 1, description: Segments with fewer pixels are left out of PQ (semantic-kitti-api uses 30 at 64 beams).}
+  training:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: LiDAR models trained on each variant's labels and evaluated on the evaluated test frames (DESIGN section 7).
+    properties:
+      device: {enum: [auto, cpu, cuda], default: auto, description: "Where models train and predict: auto (CUDA when torch finds it, else CPU), cpu, or cuda (an error without CUDA)."}
+      threads: {type: integer, minimum: 1, maximum: 64, default: 1, description: "Torch threads per job (also the rule's threads). One per job, two jobs side by side, is fastest on 2 cores."}
+      seeds: {type: integer, minimum: 1, maximum: 20, default: 3, description: Models trained per variant of the key comparisons (seed_variants); their spread decides whether a claim is conclusive.}
+      seed_variants:
+        type: array
+        description: Variants trained with `seeds` seeds; every other variant is trained once.
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [b1_r50_f10_mc, b2_r50_f10_mc, xdmap_r50_f10_mc]
+      reference_variant: {type: string, pattern: "^xdmap_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$", default: xdmap_r50_f10_mc, description: "The paper's protocol: these XD-MAP labels of the test frames are the reference of the *_protocol tables."}
+      bootstrap_samples: {type: integer, minimum: 100, default: 1000, description: Resamples of the evaluated frames for the confidence intervals.}
+      augment:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: Augmentations of range images and point clouds (no RGB augmentation, as in the paper).
+        properties:
+          yaw: {type: boolean, default: true, description: Random rotation about z (a column roll that wraps at the seam; the same rotation of the points).}
+          mirror: {type: boolean, default: true, description: Mirror y -> -y with probability 1/2.}
+          point_dropout: {type: number, minimum: 0, maximum: 0.9, default: 0.1, description: Share of returns dropped.}
+      semantic2d: {$ref: "#/$defs/semantic2d", default: {}}
+      panoptic2d: {$ref: "#/$defs/panoptic2d", default: {}}
+      semantic3d: {$ref: "#/$defs/semantic3d", default: {}}
+  semantic2d:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "Mask2Former, 2D semantic: one mask per class present."
+    properties:
+      variants:
+        type: array
+        description: Variants whose labels train a model of this task (each must be in labels.variants); empty trains none.
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [b1_r50_f10_nomc, b1_r50_f10_mc, b2_r50_f10_nomc, b2_r50_f10_mc, xdmap_r50_f10_nomc, xdmap_r50_f10_mc, xdmap_r30_f10_nomc, xdmap_r30_f10_mc, xdmap_r70_f10_nomc, xdmap_r70_f10_mc, xdmap_r50_f0p5_mc, xdmap_r50_f2_mc]
+      epochs: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "If set, steps = epochs x the training frames at the full frame rate / batch_size (the same for every variant); steps is then ignored."}
+      steps: {type: integer, minimum: 1, default: 300, description: "Optimiser steps, the same for every variant (a lower rate means fewer distinct samples, not fewer steps)."}
+      batch_size: {type: integer, minimum: 1, default: 4, description: Samples per step.}
+      lr: {type: number, exclusiveMinimum: 0, default: 0.002, description: Base learning rate (AdamW).}
+      backbone_multiplier: {type: number, exclusiveMinimum: 0, default: 0.4, description: Factor on the backbone's learning rate.}
+      weight_decay: {type: number, minimum: 0, default: 0.05, description: AdamW weight decay.}
+      schedule: {enum: [onecycle, poly, constant], default: onecycle, description: "Learning-rate schedule: onecycle (warm-up, cosine decay), poly (power 0.9 after a linear warm-up, Mask2Former's) or constant."}
+      warmup_steps: {type: integer, minimum: 0, default: 30, description: Steps of linear warm-up.}
+      checkpoint_every: {type: integer, minimum: 1, default: 50, description: Steps between resume checkpoints (a killed job resumes from the last one).}
+      log_every: {type: integer, minimum: 1, default: 10, description: Steps between progress lines in the log.}
+      runtime_min: {type: integer, minimum: 1, default: 60, description: Runtime a cluster job asks for (min).}
+      model: {$ref: "#/$defs/mask2former", default: {}}
+  panoptic2d:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "Mask2Former, 2D panoptic: one mask per thing instance, background as stuff."
+    properties:
+      variants:
+        type: array
+        description: Variants whose labels train a model of this task (each must be in labels.variants); empty trains none.
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [b1_r50_f10_nomc, b1_r50_f10_mc, b2_r50_f10_nomc, b2_r50_f10_mc, xdmap_r50_f10_nomc, xdmap_r50_f10_mc, xdmap_r30_f10_nomc, xdmap_r30_f10_mc, xdmap_r70_f10_nomc, xdmap_r70_f10_mc, xdmap_r50_f0p5_mc, xdmap_r50_f2_mc]
+      epochs: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "If set, steps = epochs x the training frames at the full frame rate / batch_size (the same for every variant); steps is then ignored."}
+      steps: {type: integer, minimum: 1, default: 300, description: "Optimiser steps, the same for every variant (a lower rate means fewer distinct samples, not fewer steps)."}
+      batch_size: {type: integer, minimum: 1, default: 4, description: Samples per step.}
+      lr: {type: number, exclusiveMinimum: 0, default: 0.002, description: Base learning rate (AdamW).}
+      backbone_multiplier: {type: number, exclusiveMinimum: 0, default: 0.4, description: Factor on the backbone's learning rate.}
+      weight_decay: {type: number, minimum: 0, default: 0.05, description: AdamW weight decay.}
+      schedule: {enum: [onecycle, poly, constant], default: onecycle, description: "Learning-rate schedule: onecycle (warm-up, cosine decay), poly (power 0.9 after a linear warm-up, Mask2Former's) or constant."}
+      warmup_steps: {type: integer, minimum: 0, default: 30, description: Steps of linear warm-up.}
+      checkpoint_every: {type: integer, minimum: 1, default: 50, description: Steps between resume checkpoints (a killed job resumes from the last one).}
+      log_every: {type: integer, minimum: 1, default: 10, description: Steps between progress lines in the log.}
+      runtime_min: {type: integer, minimum: 1, default: 60, description: Runtime a cluster job asks for (min).}
+      model: {$ref: "#/$defs/mask2former", default: {}}
+  semantic3d:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "Cylinder3D, 3D semantic (AdamW, CE + Lovasz-softmax)."
+    properties:
+      variants:
+        type: array
+        description: Variants whose labels train a model of this task (each must be in labels.variants); empty trains none.
+        items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [b1_r50_f10_mc, b2_r50_f10_mc, xdmap_r50_f10_nomc, xdmap_r50_f10_mc, xdmap_r30_f10_mc, xdmap_r70_f10_mc, xdmap_r50_f0p5_mc, xdmap_r50_f2_mc]
+      epochs: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "If set, steps = epochs x the training frames at the full frame rate / batch_size (the same for every variant); steps is then ignored."}
+      steps: {type: integer, minimum: 1, default: 150, description: "Optimiser steps, the same for every variant (a lower rate means fewer distinct samples, not fewer steps)."}
+      batch_size: {type: integer, minimum: 1, default: 1, description: Samples per step.}
+      lr: {type: number, exclusiveMinimum: 0, default: 0.003, description: Base learning rate (AdamW).}
+      backbone_multiplier: {type: number, exclusiveMinimum: 0, default: 1.0, description: Factor on the backbone's learning rate.}
+      weight_decay: {type: number, minimum: 0, default: 0.01, description: AdamW weight decay.}
+      schedule: {enum: [onecycle, poly, constant], default: onecycle, description: "Learning-rate schedule: onecycle (warm-up, cosine decay), poly (power 0.9 after a linear warm-up, Mask2Former's) or constant."}
+      warmup_steps: {type: integer, minimum: 0, default: 20, description: Steps of linear warm-up.}
+      checkpoint_every: {type: integer, minimum: 1, default: 50, description: Steps between resume checkpoints (a killed job resumes from the last one).}
+      log_every: {type: integer, minimum: 1, default: 10, description: Steps between progress lines in the log.}
+      runtime_min: {type: integer, minimum: 1, default: 60, description: Runtime a cluster job asks for (min).}
+      model: {$ref: "#/$defs/cylinder3d", default: {}}
+  mask2former:
+    type: object
+    additionalProperties: false
+    description: "Mask2Former (transformers) on 5-channel range images, built from these sizes (no download). Defaults: a ~1.5 M-parameter ResNet for one CPU core; config/paper.yaml holds the paper's Swin-T."
+    properties:
+      backbone: {enum: [resnet, swin], default: resnet, description: Backbone family.}
+      embedding_size: {type: integer, minimum: 1, default: 32, description: "ResNet: stem channels."}
+      hidden_sizes: {type: array, items: {type: integer, minimum: 1}, minItems: 4, maxItems: 4, default: [32, 64, 128, 256], description: "ResNet: channels of the 4 stages."}
+      depths: {type: array, items: {type: integer, minimum: 1}, minItems: 4, maxItems: 4, default: [1, 1, 1, 1], description: Blocks per stage of the backbone (ResNet or Swin).}
+      layer_type: {enum: [basic, bottleneck], default: basic, description: "ResNet: block type."}
+      embed_dim: {type: integer, minimum: 1, default: 96, description: "Swin: embedding width."}
+      num_heads: {type: array, items: {type: integer, minimum: 1}, minItems: 4, maxItems: 4, default: [3, 6, 12, 24], description: "Swin: attention heads per stage."}
+      window_size: {type: integer, minimum: 1, default: 7, description: "Swin: attention window (patches)."}
+      drop_path_rate: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Swin: stochastic depth."}
+      feature_size: {type: integer, minimum: 32, default: 64, description: Pixel decoder channels (a multiple of 32).}
+      mask_feature_size: {type: integer, minimum: 1, default: 64, description: Mask embedding channels.}
+      encoder_layers: {type: integer, minimum: 1, default: 2, description: Deformable-attention layers of the pixel decoder.}
+      encoder_feedforward_dim: {type: integer, minimum: 1, default: 128, description: Their feed-forward width.}
+      hidden_dim: {type: integer, minimum: 1, default: 64, description: Transformer decoder width.}
+      decoder_layers: {type: integer, minimum: 1, default: 3, description: Masked-attention decoder layers (the paper 9).}
+      num_attention_heads: {type: integer, minimum: 1, default: 4, description: Attention heads of the decoders.}
+      dim_feedforward: {type: integer, minimum: 1, default: 128, description: Decoder feed-forward width.}
+      num_queries: {type: integer, minimum: 1, default: 16, description: Object queries.}
+      train_num_points: {type: integer, minimum: 1, default: 4096, description: Points sampled per mask for the mask loss.}
+      class_weight: {type: number, minimum: 0, default: 2.0, description: Weight of the classification loss.}
+      mask_weight: {type: number, minimum: 0, default: 5.0, description: Weight of the mask BCE loss.}
+      dice_weight: {type: number, minimum: 0, default: 5.0, description: Weight of the mask dice loss.}
+      no_object_weight: {type: number, minimum: 0, default: 0.1, description: Classification weight of the no-object class.}
+      pretrained: {type: [string, "null"], default: null, description: "A local checkpoint folder (save_pretrained output) to start from; null trains from scratch. Nothing is downloaded."}
+  cylinder3d:
+    type: object
+    additionalProperties: false
+    description: "Cylinder3D: cylindrical partition, point MLP with scatter-max, asymmetric sparse U-Net with DDCM, point-wise head."
+    properties:
+      grid: {type: array, items: {type: integer, minimum: 1}, minItems: 3, maxItems: 3, default: [240, 180, 16], description: "Bins in (rho, phi, z) (Cylinder3D and config/paper.yaml: 480 x 360 x 32; halved per axis for one CPU core)."}
+      rho_m: {type: array, items: {type: number, minimum: 0}, minItems: 2, maxItems: 2, default: [0.0, 72.0], description: "Horizontal range of the grid (m); widened past SemanticKITTI's 50 m to cover the 70 m variant. Points beyond are clipped into the last bins."}
+      z_m: {type: array, items: {type: number}, minItems: 2, maxItems: 2, default: [-4.0, 10.0], description: "Height range in the LiDAR frame (m); SemanticKITTI's z <= 2 m would cut off signs and traffic lights."}
+      init_size: {type: integer, minimum: 1, default: 4, description: Channels of the first U-Net level (Cylinder3D and config/paper.yaml 32).}
+      point_mlp: {type: array, items: {type: integer, minimum: 1}, minItems: 1, default: [32, 64, 128], description: "Widths of the point MLP (Cylinder3D: 64, 128, 256, 256)."}
+      compress: {type: integer, minimum: 1, default: 16, description: Voxel feature width entering the U-Net.}
+      levels: {type: integer, minimum: 1, maximum: 6, default: 4, description: Down and up blocks of the U-Net.}
+      height_pool_levels: {type: integer, minimum: 0, maximum: 6, default: 2, description: How many of the first down blocks also halve z.}
+      head_hidden: {type: integer, minimum: 1, default: 64, description: Hidden width of the point-wise head.}
+      sparse_backend: {enum: [auto, torch, spconv], default: auto, description: "Sparse convolution: auto (spconv where CUDA and spconv are present, else the plain-torch one that trains on CPU), torch, or spconv."}
