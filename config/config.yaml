@@ -1,6 +1,6 @@
 # Default: the built-in synthetic city, sized so that `snakemake --cores 2` reproduces every
 # table on a 2-core CPU machine. Six sequences at about a tenth of the paper's lengths; two
-# test areas, as in the paper (east on seq1 and seq5, west on seq2 and seq4): 88 evaluated
+# test areas, as in the paper (east on seq1 and seq5, west on seq2 and seq4): 89 evaluated
 # frames, and seq3 and seq6 drive the far east of the city, wholly or mostly training.
 # Every key and its meaning: workflow/schemas/config.schema.yaml (README: Config reference).
 profile: default

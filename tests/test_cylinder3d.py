@@ -127,7 +127,7 @@ def test_backend_chooser():
         usable = False
     assert sparse.make_backend("auto") == ("spconv" if usable else "torch")
     if not usable:
-        with pytest.raises(ValueError, match=r"training\.cylinder3d\.sparse_backend: expected 'spconv'"):
+        with pytest.raises(ValueError, match=r"training\.semantic3d\.model\.sparse_backend: expected 'spconv'"):
             sparse.make_backend("spconv")
     with pytest.raises(ValueError, match="sparse_backend: expected one of"):
         sparse.make_backend("minkowski")
@@ -180,7 +180,7 @@ def test_params_from_config_rejects_unknown_keys():
     assert model.params.init_size == 4 and model.ops.name == "torch"
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['init_sise'\]"):
         Cylinder3DParams.from_config({"init_sise": 8})
-    with pytest.raises(ValueError, match=r"training\.cylinder3d\.grid: expected 3 positive ints"):
+    with pytest.raises(ValueError, match=r"training\.semantic3d\.model\.grid: expected 3 positive ints"):
         Cylinder3DParams.from_config({"grid": [24, 32]})
 
 

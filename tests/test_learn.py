@@ -181,14 +181,16 @@ def test_a_killed_training_resumes_to_the_same_weights_as_an_uninterrupted_one(t
     assert [h["loss"] for h in a["history"]] == [h["loss"] for h in b["history"]]
 
 
-def test_resume_state_of_another_run_is_refused(tmp_path):
+def test_resume_state_of_another_run_is_not_resumed(tmp_path, caplog):
     import torch
 
     net = torch.nn.Linear(2, 2)
-    torch.save({"steps": 7, "seed": 3, "model": net.state_dict()}, tmp_path / "resume.pt")
-    with pytest.raises(ValueError, match="steps 7 and seed 3"):
-        fit(net, [{"params": list(net.parameters()), "lr": 1e-3}], lambda s: net.weight.sum(), TrainParams(steps=5),
-            1, tmp_path / "resume.pt")
+    torch.save({"steps": 5, "seed": 1, "fingerprint": "other data", "model": {}, "step": 3, "history": []},
+               tmp_path / "resume.pt")
+    hist = fit(net, [{"params": list(net.parameters()), "lr": 1e-3}], lambda s: net.weight.sum(), TrainParams(steps=5),
+               1, tmp_path / "resume.pt", fingerprint="this data")
+    assert [h["step"] for h in hist] == [1, 2, 3, 4, 5]  # started over
+    assert "resume state of another run" in caplog.text
 
 
 # ------------------------------------------------------------------------------------------- scores

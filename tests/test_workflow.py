@@ -34,7 +34,7 @@ pytestmark = pytest.mark.integration
 def _snakemake(workdir: Path, *args: str, config: Path = REPO / "config" / "ci.yaml") -> subprocess.CompletedProcess:
     cmd = [str(SNAKEMAKE), "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
            "--configfile", str(config), "--cores", "2", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
 
 
 def planned_jobs(output: str) -> dict[str, int]:

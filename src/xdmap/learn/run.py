@@ -14,6 +14,9 @@ kept per frame, so the scores carry a bootstrap interval (xdmap.metrics.scores).
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,7 +99,10 @@ def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], trai
         return model.batch_loss([dataset.sample(int(k)) for k in pick], step_rng(seed, "augment", step), augment)
 
     groups = model.param_groups(train.lr, train.backbone_multiplier, train.weight_decay)
-    history = fit(model.net, groups, batch_loss, train, seed, state, device)
+    run = {"task": task, "train": dataclasses.asdict(train), "augment": dataclasses.asdict(augment),
+           "model": model_section, "frames": [dataset.frame_key(k) for k in range(len(dataset))]}
+    fingerprint = hashlib.sha256(json.dumps(run, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    history = fit(model.net, groups, batch_loss, train, seed, state, device, fingerprint)
     return TrainedModel(model, history, len(dataset), seed, train)
 
 

@@ -93,20 +93,24 @@ def resume_path(model_dir: str | Path) -> Path:
 
 
 def fit(model, groups: list[dict], batch_loss: Callable[[int], "object"], params: TrainParams, seed: int,
-        state: Path, device: str = "cpu") -> list[dict]:
+        state: Path, device: str = "cpu", fingerprint: str = "") -> list[dict]:
     """Train ``model`` for params.steps steps of ``batch_loss(step)`` (a scalar loss tensor on a
-    batch that the callable draws from the step's streams); resume from ``state`` if it exists.
-    Returns the loss history [{step, loss, lr, seconds}]."""
+    batch that the callable draws from the step's streams); resume from ``state`` if it exists
+    and was written by the same run (steps, seed and ``fingerprint``, a digest of what else the
+    run depends on); a state of another run is logged and replaced. Returns the loss history
+    [{step, loss, lr, seconds}]."""
     import torch
 
     opt = torch.optim.AdamW(groups, lr=params.lr, weight_decay=params.weight_decay)
     base = [g["lr"] for g in opt.param_groups]
     start, history = 0, []
-    if state.is_file():
-        saved = torch.load(state, map_location=device, weights_only=False)
-        if saved["steps"] != params.steps or saved["seed"] != seed:
-            raise ValueError(f"{state}: resume state of a run with steps {saved['steps']} and seed {saved['seed']}, "
-                             f"this run has {params.steps} and {seed}; delete it to start over")
+    saved = torch.load(state, map_location=device, weights_only=False) if state.is_file() else None
+    mine = {"steps": params.steps, "seed": seed, "fingerprint": fingerprint}
+    if saved is not None and {k: saved.get(k) for k in mine} != mine:
+        log.warning("%s: resume state of another run (steps %s, seed %s, fingerprint %s; this run %s): starting over",
+                    state, saved.get("steps"), saved.get("seed"), saved.get("fingerprint"), mine)
+        saved = None
+    if saved is not None:
         model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])
         start, history = int(saved["step"]), list(saved["history"])
@@ -135,7 +139,7 @@ def fit(model, groups: list[dict], batch_loss: Callable[[int], "object"], params
         if (step + 1) % params.checkpoint_every == 0 and step + 1 < params.steps:
             with io.atomic_path(state) as tmp:
                 torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step + 1,
-                            "history": history, "steps": params.steps, "seed": seed}, tmp)
+                            "history": history, **mine}, tmp)
     return history
 
 
