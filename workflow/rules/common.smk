@@ -67,9 +67,10 @@ def evaluation_inputs(wildcards):
     return targets.evaluation_inputs(config, wildcards.task, wildcards.variant)
 
 
-# resources of a training job: measured peaks (results/benchmarks/train) with headroom
+# resources of a training job: the peaks measured on the default config (max_rss in
+# results/benchmarks/train: 2.0 GB for Mask2Former, 2.2 GB for Cylinder3D), doubled
 def training_mem_mb(wildcards):
-    return 6000 if wildcards.task == "semantic3d" else 4000
+    return 4500 if wildcards.task == "semantic3d" else 4000
 
 
 def training_runtime(wildcards):
