@@ -20,6 +20,7 @@ outside, else inconclusive.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from importlib import resources
 
@@ -34,7 +35,12 @@ KEY = ("group", "method", "range_m", "rate_hz", "motion_comp")
 
 
 def paper_table(name: str) -> pd.DataFrame:
-    """A published table (table2_2d, table3_3d) from the package data."""
+    """A published table (table2_2d, table3_3d) from the package data (a copy: read once)."""
+    return _read_paper_table(name).copy()
+
+
+@functools.lru_cache(maxsize=None)
+def _read_paper_table(name: str) -> pd.DataFrame:
     with resources.files("xdmap.paper").joinpath(f"{name}.csv").open() as f:
         return pd.read_csv(f)
 

@@ -129,49 +129,68 @@ def _references(seq: SequenceData, frame: int, k_ref: int) -> dict[str, tuple[np
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class _EvalFrame:
+    """What every model of a variant is evaluated on in one frame, loaded once: the model's input
+    (2D: raw channels [5,H,W] and valid [H,W]; 3D: points [N,3] and intensity [N]) and each
+    reference's (semantic, instance) on the scored elements (2D: the valid pixels; 3D: the points)."""
+
+    sequence: str
+    frame: int
+    inputs: tuple[np.ndarray, np.ndarray]
+    valid: np.ndarray | None
+    refs: dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+def _eval_frames(task: str, variant_mc: bool, sequences: list[SequenceData]):
+    """The evaluated frames of every sequence, in order, each deskewed and projected once."""
+    for seq in sequences:
+        for frame in data.evaluated_frames(seq.split):
+            frame = int(frame)
+            scan = seq.drive.scan(frame)
+            xyz = scan_at_reference(seq.drive, frame, seq.track, variant_mc, scan)
+            refs = _references(seq, frame, seq.labels.index(frame))
+            if task not in TASKS_2D:
+                yield _EvalFrame(seq.drive.meta.sequence, frame, (xyz, scan.intensity), None, refs)
+                continue
+            proj = project_points(xyz, seq.drive.meta.lidar)
+            k = int(data.positions(seq.inputs.frames, [frame], f"inputs {seq.inputs.sequence}")[0])
+            if not np.array_equal(seq.inputs.valid[k], proj.valid):
+                raise TrainingDataError(f"inputs {seq.inputs.sequence} frame {frame}: the network inputs' "
+                                        "returns differ from the scan's projection (inputs of another "
+                                        "deskew or drive?)")
+            winner = proj.index[proj.valid]
+            yield _EvalFrame(seq.inputs.sequence, frame, (seq.inputs.channels[k].astype(np.float32), proj.valid),
+                             proj.valid, {name: (s[winner], i[winner]) for name, (s, i) in refs.items()})
+
+
 def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[SequenceData],
                     panoptic_min_points: int = 1) -> tuple[dict[str, list[FrameCounts]], list[list[Prediction]]]:
     """Counts per frame for each reference ({reference: [FrameCounts per model]}) and the
-    predictions of each model; ``sequences`` carry the reference variant's labels."""
+    predictions of each model; ``sequences`` carry the reference variant's labels. Each frame is
+    loaded, deskewed and projected once for all the models."""
     check_task(task)
+    per_ref: list[dict[str, tuple[list, list, list]]] = [{} for _ in models]
+    predictions: list[list[Prediction]] = [[] for _ in models]
+    for ev in _eval_frames(task, variant_mc, sequences):
+        for m, model in enumerate(models):
+            if task in TASKS_2D:
+                sem, inst = model.predict(*ev.inputs)
+                p_sem, p_inst = sem[ev.valid], inst[ev.valid]
+            else:
+                sem, inst = model.predict(*ev.inputs), None
+                p_sem, p_inst = sem, None
+            predictions[m].append(Prediction(ev.sequence, ev.frame, sem, inst))
+            for name, (r_sem, r_inst) in ev.refs.items():
+                frames_, cms, pqs = per_ref[m].setdefault(name, ([], [], []))
+                frames_.append((ev.sequence, ev.frame))
+                cms.append(ConfusionMatrix().accumulate(p_sem, r_sem))
+                if task == "panoptic2d":
+                    pqs.append(PanopticQuality(min_points=panoptic_min_points).accumulate(p_sem, p_inst, r_sem, r_inst))
     counts: dict[str, list[FrameCounts]] = {}
-    predictions: list[list[Prediction]] = []
-    for model in models:
-        per_ref: dict[str, tuple[list, list, list]] = {}
-        preds = []
-        for seq in sequences:
-            for frame in data.evaluated_frames(seq.split):
-                frame = int(frame)
-                scan = seq.drive.scan(frame)
-                xyz = scan_at_reference(seq.drive, frame, seq.track, variant_mc, scan)
-                refs = _references(seq, frame, seq.labels.index(frame))
-                if task in TASKS_2D:
-                    proj = project_points(xyz, seq.drive.meta.lidar)
-                    valid = proj.valid
-                    k = int(data.positions(seq.inputs.frames, [frame], f"inputs {seq.inputs.sequence}")[0])
-                    if not np.array_equal(seq.inputs.valid[k], valid):
-                        raise TrainingDataError(f"inputs {seq.inputs.sequence} frame {frame}: the network inputs' "
-                                                "returns differ from the scan's projection (inputs of another "
-                                                "deskew or drive?)")
-                    sem, inst = model.predict(seq.inputs.channels[k].astype(np.float32), valid)
-                    preds.append(Prediction(seq.inputs.sequence, frame, sem, inst))
-                    winner = proj.index[valid]
-                    p_sem, p_inst = sem[valid], inst[valid]
-                    refs = {name: (s[winner], i[winner]) for name, (s, i) in refs.items()}
-                else:
-                    p_sem = model.predict(xyz, scan.intensity)
-                    p_inst = None
-                    preds.append(Prediction(seq.drive.meta.sequence, frame, p_sem, None))
-                for name, (r_sem, r_inst) in refs.items():
-                    frames_, cms, pqs = per_ref.setdefault(name, ([], [], []))
-                    frames_.append((seq.drive.meta.sequence, frame))
-                    cms.append(ConfusionMatrix().accumulate(p_sem, r_sem))
-                    if task == "panoptic2d":
-                        pqs.append(PanopticQuality(min_points=panoptic_min_points).accumulate(p_sem, p_inst, r_sem,
-                                                                                              r_inst))
-        for name, (frames_, cms, pqs) in per_ref.items():
+    for refs in per_ref:
+        for name, (frames_, cms, pqs) in refs.items():
             counts.setdefault(name, []).append(FrameCounts.collect(frames_, cms, pqs if task == "panoptic2d" else None))
-        predictions.append(preds)
     return counts, predictions
 
 
