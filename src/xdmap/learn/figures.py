@@ -40,7 +40,7 @@ def prediction_figures(drive: RawDrive, track: PoseTrack, split, inputs: Network
     for lab in pseudo:
         rows[f"{lab.variant}: pseudo label"] = lab.semantic[lab.index(frame)]
         if lab.variant in predicted_2d:
-            sem, _ = predictions.read_2d(predicted_2d[lab.variant])[frame]
+            sem, _ = predictions.read_2d(predicted_2d[lab.variant], {frame})[frame]
             rows[f"trained on {lab.variant}: prediction"] = np.where(proj.valid, sem, labels.BACKGROUND)
     rows["truth"] = truth_image
     panels = figures.label_overlays(np.where(proj.valid, proj.range, -1.0), rows, frame)

@@ -50,12 +50,17 @@ class RangeModel:
     norm: Normalisation
     device: str = "cpu"
 
+    @property
+    def kind(self) -> str:
+        """xdmap.learn.range2d's name of the task: semantic or panoptic."""
+        return self.task.removesuffix("2d")
+
     @staticmethod
     def build(task: str, section: dict, norm: Normalisation, device: str = "cpu") -> "RangeModel":
         from xdmap.learn import range2d
 
         params = range2d.Mask2FormerParams.from_config(section)
-        return RangeModel(task, range2d.build_model(params, "semantic" if task == "semantic2d" else "panoptic")
+        return RangeModel(task, range2d.build_model(params, task.removesuffix("2d"))
                           .to(device), norm, device)
 
     def param_groups(self, lr: float, backbone_multiplier: float, weight_decay: float) -> list[dict]:
@@ -73,7 +78,7 @@ class RangeModel:
         sem = torch.from_numpy(np.stack([s.semantic for s in batch]).astype(np.int64))
         inst = torch.from_numpy(np.stack([s.instance for s in batch]))
         valid = torch.from_numpy(np.stack([s.valid for s in batch]))
-        masks, classes = range2d.targets(sem, inst, valid, "semantic" if self.task == "semantic2d" else "panoptic")
+        masks, classes = range2d.targets(sem, inst, valid, self.kind)
         return range2d.loss(self.net, x, [m.to(self.device) for m in masks], [c.to(self.device) for c in classes])
 
     def predict(self, channels: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +89,7 @@ class RangeModel:
         from xdmap.learn import range2d
 
         x = torch.from_numpy(self.norm.apply(channels, valid)[None]).to(self.device)
-        sem, inst = range2d.predict(self.net, x, "semantic" if self.task == "semantic2d" else "panoptic")
+        sem, inst = range2d.predict(self.net, x, self.kind)
         return sem[0], inst[0]
 
 

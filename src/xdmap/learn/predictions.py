@@ -39,13 +39,16 @@ def write(folder: str | Path, task: str, per_seed: list[tuple[int, list[Predicti
                                         np.stack([p.instance for p in items]))
 
 
-def read_2d(folder: str | Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def read_2d(folder: str | Path, frames=None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """{frame: (semantic [H,W] uint8 with 255 where void, instance [H,W] int64)} of one sequence's
-    COCO panoptic predictions, read as panopticapi reads them (segment id = R + 256 G + 256^2 B)."""
+    COCO panoptic predictions (all, or only ``frames``), read as panopticapi reads them (segment id
+    = R + 256 G + 256^2 B)."""
     folder = Path(folder)
     doc = json.loads((folder / "panoptic.json").read_text())
     out = {}
     for ann in doc["annotations"]:
+        if frames is not None and int(ann["image_id"]) not in frames:
+            continue
         ids = coco_panoptic.rgb_to_id(io.load_png(folder / "panoptic" / ann["file_name"]))
         sem = np.full(ids.shape, 255, np.uint8)
         inst = np.zeros(ids.shape, np.int64)
