@@ -351,14 +351,14 @@ def load_records(artifact: RecordArtifact, paths: Iterable[str | Path]) -> dict[
 
 # ---------------------------------------------------------------------------------- label quality
 
-CONFUSIONS = ("cm2d", "cm2d_fov", "cm2d_undilated", "cm3d", "cm2d_range", "cm3d_range")
-"""2D all around, 2D inside the camera view, 2D without the dilation (XD-MAP only), 3D, and 2D
-and 3D within the variant's range tau."""
+CONFUSIONS = ("cm2d", "cm2d_fov", "cm2d_undilated", "cm2d_fov_undilated", "cm3d", "cm2d_range", "cm3d_range")
+"""2D all around, 2D inside the camera view, 2D without the dilation all around and in view
+(XD-MAP only), 3D, and 2D and 3D within the variant's range tau."""
 
 
 @dataclass(eq=False)
 class LabelQuality:
-    """Confusion matrices (CONFUSIONS; cm2d_undilated None for baselines) and panoptic counts of
+    """Confusion matrices (CONFUSIONS; the undilated ones None for baselines) and panoptic counts of
     one variant's labels against the truth. Pooling sums the counts."""
 
     confusion: dict[str, ConfusionMatrix | None]

@@ -27,6 +27,28 @@ def plate_outline(shape: str, width: float, height: float, n: int = 32) -> np.nd
     raise ValueError(f"unknown plate shape '{shape}' (expected one of {PLATE_SHAPES})")
 
 
+def plate_sdf(shape: str, u: np.ndarray, v: np.ndarray, w: float, h: float) -> np.ndarray:
+    """Signed distance (m, < 0 inside) of in-plane points (u across, v up, from the centre) to the
+    boundary of a rectangle w x h, a circle of diameter w, or a triangle w x h with its apex up."""
+    if shape == "rectangle":
+        qx, qy = np.abs(u) - w / 2, np.abs(v) - h / 2
+        return np.hypot(np.maximum(qx, 0), np.maximum(qy, 0)) + np.minimum(np.maximum(qx, qy), 0)
+    if shape == "circle":
+        return np.hypot(u, v) - w / 2
+    if shape == "triangle":
+        corners = plate_outline("triangle", w, h)
+        p = np.stack([u, v], axis=-1)
+        dist = np.full(len(u), np.inf)
+        inside = np.ones(len(u), bool)
+        for a, b in zip(corners, np.roll(corners, -1, axis=0)):
+            e = b - a
+            s = np.clip(((p - a) @ e) / (e @ e), 0.0, 1.0)
+            dist = np.minimum(dist, np.linalg.norm(p - (a + s[:, None] * e), axis=1))
+            inside &= (e[0] * (p[:, 1] - a[1]) - e[1] * (p[:, 0] - a[0])) >= 0  # counter-clockwise
+        return np.where(inside, -dist, dist)
+    raise ValueError(f"unknown plate shape '{shape}' (expected one of {PLATE_SHAPES})")
+
+
 def plate_normal(yaw: float) -> np.ndarray:
     """[3] unit front normal of an upright plate facing the azimuth ``yaw``."""
     return np.array([np.cos(yaw), np.sin(yaw), 0.0])

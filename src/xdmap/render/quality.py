@@ -44,7 +44,9 @@ def label_quality(drive: RawDrive, rendered: SequenceLabels, track: PoseTrack,
         in_view = camera_view(xyz, proj.index, meta.lidar, meta.camera, meta.T_camera_lidar)[0][valid]
         cm["cm2d_fov"].accumulate(sem[in_view], ref_sem[in_view])
         if variant.method == "xdmap":
-            cm["cm2d_undilated"].accumulate(rendered.semantic_undilated[k][valid], ref_sem)
+            undilated = rendered.semantic_undilated[k][valid]
+            cm["cm2d_undilated"].accumulate(undilated, ref_sem)
+            cm["cm2d_fov_undilated"].accumulate(undilated[in_view], ref_sem[in_view])
         pq.accumulate(sem, inst, ref_sem, ref_inst)
         near = within_range(xyz[winner], variant.range_m)
         cm["cm2d_range"].accumulate(sem[near], ref_sem[near])
@@ -53,14 +55,14 @@ def label_quality(drive: RawDrive, rendered: SequenceLabels, track: PoseTrack,
         point_near = within_range(xyz, variant.range_m)
         cm["cm3d_range"].accumulate(point_sem[point_near], truth["semantic"][point_near])
     if variant.method != "xdmap":
-        cm["cm2d_undilated"] = None
+        cm["cm2d_undilated"] = cm["cm2d_fov_undilated"] = None
     return LabelQuality(cm, pq)
 
 
 def quality_row(variant: str, sequence: str, q: LabelQuality) -> dict:
     """One table row: IoU per class, mIoU, pixel recall per class, PQ/SQ/RQ (2D); IoU, mIoU (3D)."""
     row = {"variant": variant, "sequence": sequence}
-    for name in ("2d", "2d_fov", "2d_undilated", "3d", "2d_range", "3d_range"):
+    for name in ("2d", "2d_fov", "2d_undilated", "2d_fov_undilated", "3d", "2d_range", "3d_range"):
         cm = q.confusion[f"cm{name}"]
         iou = cm.iou() if cm is not None else np.full(4, np.nan)
         for c in labels.OBJECT_CLASSES:

@@ -11,7 +11,7 @@ detections, camera view only; the range does not apply to them). The result is a
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -38,7 +38,7 @@ class RenderParams:
     def from_config(section: dict) -> "RenderParams":
         """From the validated ``labels`` config section (tau comes with each variant)."""
         return RenderParams(
-            LabelParams(min_pixels=section["min_pixels"], dilate_px=section["dilate_px"],
+            LabelParams(min_area_deg2=section["min_area_deg2"], dilate_deg=section["dilate_deg"],
                         margin_traffic_light_m=section["margin_traffic_light_m"],
                         margin_pole_m=section["margin_pole_m"], sign_depth_m=section["sign_depth_m"]),
             BaselineParams(section["baseline_depth_percentile"], section["b1_depth_margin_m"]))
@@ -49,7 +49,6 @@ def render_sequence(drive: RawDrive, variant: Variant, table: pd.DataFrame, dete
     """Labels of every frame the variant uses; table: the map (artifacts.MAP), split: this sequence's."""
     meta = drive.meta
     frames = frames_used(split, meta.frame_rate_hz, variant.rate_hz)
-    undilated = replace(params.labels, dilate_px=0)
     H, W = meta.lidar.shape
     sem, inst, sem0, psem, pinst, offsets = [], [], [], [], [], [0]
     by_frame = {int(f): rows for f, rows in detections.groupby("frame")} if len(detections) else {}
@@ -58,8 +57,7 @@ def render_sequence(drive: RawDrive, variant: Variant, table: pd.DataFrame, dete
         if variant.method == "xdmap":
             T_world_lidar = track.at(np.array([drive.trigger_time(frame)]))[0] @ meta.T_vehicle_lidar
             out = render_xdmap(xyz, T_world_lidar, table, meta.lidar, variant.range_m, params.labels)
-            sem0.append(render_xdmap(np.zeros((0, 3)), T_world_lidar, table, meta.lidar, variant.range_m,
-                                     undilated).semantic)
+            sem0.append(out.semantic_undilated)
         else:
             proj = project_points(xyz, meta.lidar)
             rows = by_frame.get(frame, detections.iloc[:0])

@@ -3,16 +3,26 @@ the paper's section 4.1), all around the car.
 
     elements  = map elements within tau (m) of the sensor: their centre's horizontal distance
                 from the LiDAR origin at the reference pose (:func:`within_range`, the one
-                definition of distance that rendering and scoring share)
-    polygons  = per element its projected silhouette (cylinder: convex hull of its surface
-                rings; plate: its outline), kept if any vertex lies inside the image
-    segments  = drawn far to near (nearer overwrite), each dropped below min_pixels, then
-                dilated by one pixel (wrapping across the seam)
-    images    = semantic [H,W] uint8 and instance [H,W] uint32 (element id) range images
-    points    = a point takes an element's label when its pixel lies in that element's 2D
-                segment and it lies in the element's depth interval: within radius + margin
-                of a cylinder's axis (+5 cm traffic lights, +7 cm poles), within half the box
-                depth (10 cm) of a sign's plane; nearer elements first
+                definition of distance that rendering and scoring share), whose silhouette
+                covers at least min_area_deg2 square degrees of the sensor's view (an angle,
+                so the filter means the same at any resolution)
+    pixels    = ray cast: the beam through each pixel's centre (its row's elevation, its
+                column's centre azimuth, as the sensor fires) is intersected with each
+                primitive exactly (:func:`cast_cylinder`, :func:`cast_plate`); the nearest
+                surface *at that pixel* wins (a per-pixel z-buffer, not an order of whole
+                elements: a sign seen from behind keeps the pixels its post does not cover)
+    dilation  = each primitive grown by the angle dilate_deg at its range (its radius and
+                ends for a cylinder, its outline in its plane for a plate); the grown rims fill
+                only pixels that no primitive covers undilated, nearest rim first. An angle,
+                not pixels: the paper's one pixel at 1812 columns is 0.2 deg, and 0.2 deg is
+                what it stays at 1024 or 4096 columns
+    images    = semantic [H,W] uint8 and instance [H,W] uint32 (element id), with and without
+                the dilation
+    points    = a point takes the label of the element whose labelling volume holds it: within
+                radius + margin of a cylinder's axis and margin beyond its ends (5 cm traffic
+                lights, 7 cm poles), within half the box depth (5 cm) of a plate's plane and
+                inside its grown outline; where volumes overlap (a post touching its plate),
+                the element whose surface lies nearest the point
 
 Points are given in the LiDAR frame of the scan's reference time (deskewed, motion
 compensation on) or as measured (off); the map is moved into that frame with the reference
@@ -23,15 +33,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 import pandas as pd
+from scipy.spatial import ConvexHull
 
 from xdmap import labels
 from xdmap.geometry import se3
-from xdmap.geometry.primitives import CYLINDER, centres, cylinder_axis, cylinder_surface, plate_corners, plate_normal
+from xdmap.geometry.primitives import (CYLINDER, centres, cylinder_axis, cylinder_surface, plate_across, plate_corners,
+                                       plate_normal, plate_sdf)
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.render.range_image import fill_polygon, image_coords
+from xdmap.render.range_image import image_coords, unwrap
+
 
 
 def within_range(points_lidar: np.ndarray, range_m: float) -> np.ndarray:
@@ -44,8 +56,11 @@ def within_range(points_lidar: np.ndarray, range_m: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LabelParams:
-    min_pixels: int = 2
-    dilate_px: int = 1
+    """min_area_deg2: the smallest silhouette kept (square degrees; the paper's 2 pixels of its
+    128 x 1812 sensor are 0.12); dilate_deg: the growth of every primitive (degrees)."""
+
+    min_area_deg2: float = 0.12
+    dilate_deg: float = 0.1987  # the paper's one pixel of 1812 columns
     margin_traffic_light_m: float = 0.05
     margin_pole_m: float = 0.07
     sign_depth_m: float = 0.10
@@ -57,87 +72,280 @@ class Labels:
     instance: np.ndarray  # [H,W] uint32 element id, 0 = none
     point_semantic: np.ndarray  # [N] uint8
     point_instance: np.ndarray  # [N] uint32
+    semantic_undilated: np.ndarray | None = None  # [H,W] uint8, without the dilation
+    instance_undilated: np.ndarray | None = None  # [H,W] uint32
 
 
-def silhouette(row: pd.Series, T_lidar_world: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray, np.ndarray] | None:
-    """The element's polygon (x, y) in continuous image coordinates, None if no vertex is inside."""
-    world = cylinder_surface(row) if row["shape"] == CYLINDER else plate_corners(row)
-    x, y, _ = image_coords(se3.apply(T_lidar_world, world), lidar)
-    if not ((y >= -0.5) & (y <= lidar.rows - 0.5)).any():
+@dataclass(frozen=True, eq=False)
+class Hits:
+    """Every pixel an element's primitive covers (one row per element and pixel, before the
+    z-buffer): what :func:`render_xdmap` composes, and what the loss breakdown reads."""
+
+    element: np.ndarray  # [K] int64 element id
+    pixel: np.ndarray  # [K] int64 flat pixel index (row * W + col)
+    depth: np.ndarray  # [K] float64 range (m) at which the beam meets the (grown) primitive
+    core: np.ndarray  # [K] bool: covered without the dilation
+    dropped: dict[int, str]  # element id -> why it is not rendered (beyond tau, too small, off the image)
+
+
+# --------------------------------------------------------------------------- ray casting
+
+
+def cast_cylinder(dirs: np.ndarray, foot: np.ndarray, top: np.ndarray, radius: float,
+                  grow_rad: float = 0.0) -> np.ndarray:
+    """[P] range (m) at which unit beams dirs [P,3] from the origin enter a solid cylinder (axis
+    foot -> top, LiDAR frame), inf where they miss. grow_rad grows the radius and both ends by
+    that angle at the beam's closest approach to the axis (the dilation)."""
+    axis = top - foot
+    length = float(np.linalg.norm(axis))
+    a = axis / length
+    w = -foot
+    wa, da = float(w @ a), dirs @ a
+    w_perp = w - wa * a
+    d_perp = dirs - da[:, None] * a
+    A = np.einsum("ij,ij->i", d_perp, d_perp)
+    half_b = d_perp @ w_perp
+    t_close = np.where(A > 1e-12, -half_b / np.maximum(A, 1e-12), 0.0)
+    grow = grow_rad * np.maximum(t_close, 0.0)
+    R = radius + grow
+    disc = half_b ** 2 - A * (w_perp @ w_perp - R ** 2)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t1 = np.where(A > 1e-12, (-half_b - root) / np.maximum(A, 1e-12), -np.inf)
+    t2 = np.where(A > 1e-12, (-half_b + root) / np.maximum(A, 1e-12), np.inf)
+    # along the axis: s(t) = t da + wa must lie within [-grow, length + grow]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_lo, s_hi = (-grow - wa) / da, (length + grow - wa) / da
+    parallel = np.abs(da) < 1e-12
+    inside_ends = (wa >= -grow) & (wa <= length + grow)
+    lo = np.where(parallel, np.where(inside_ends, -np.inf, np.inf), np.minimum(s_lo, s_hi))
+    hi = np.where(parallel, np.where(inside_ends, np.inf, -np.inf), np.maximum(s_lo, s_hi))
+    enter = np.maximum.reduce([t1, lo, np.zeros_like(t1)])
+    leave = np.minimum(t2, hi)
+    hit = (disc >= 0) & (enter <= leave)
+    return np.where(hit, enter, np.inf)
+
+
+def cast_plate(dirs: np.ndarray, shape: str, centre: np.ndarray, normal: np.ndarray, across: np.ndarray,
+               up: np.ndarray, width: float, height: float, grow_rad: float = 0.0) -> np.ndarray:
+    """[P] range (m) at which unit beams dirs [P,3] from the origin meet a plate (LiDAR frame), inf
+    where they miss its outline grown by the angle grow_rad at that range (the dilation)."""
+    dn = dirs @ normal
+    ok = np.abs(dn) > 1e-6
+    t = np.where(ok, float(centre @ normal) / np.where(ok, dn, 1.0), -1.0)
+    q = t[:, None] * dirs - centre
+    sdf = plate_sdf(shape, q @ across, q @ up, width, height)
+    return np.where(ok & (t > 0) & (sdf <= grow_rad * np.maximum(t, 0.0)), t, np.inf)
+
+
+@dataclass(frozen=True, eq=False)
+class _Element:
+    """One element within tau, ready to cast: its map row and its outline (LiDAR frame) with its
+    continuous image coordinates."""
+
+    row: dict
+    outline: np.ndarray  # [K,3]
+    x: np.ndarray  # [K]
+    y: np.ndarray  # [K]
+
+
+def _near_elements(table: pd.DataFrame, T_lw: np.ndarray, lidar: SphericalLidar,
+                   range_m: float) -> tuple[list[_Element], dict[int, str]]:
+    """The elements within tau (see the module doc), and the others with the reason."""
+    if len(table) == 0:
+        return [], {}
+    near = within_range(se3.apply(T_lw, centres(table)), range_m)
+    ids = table["element"].astype(int).to_numpy()
+    dropped = {int(e): "beyond tau" for e in ids[~near]}
+    out = []
+    for row in table[near].to_dict("records"):
+        world = cylinder_surface(row) if row["shape"] == CYLINDER else plate_corners(row)
+        outline = se3.apply(T_lw, world)
+        x, y, _ = image_coords(outline, lidar)
+        out.append(_Element(row, outline, x, y))
+    return out, dropped
+
+
+def silhouette_area_deg2(outline_lidar: np.ndarray) -> float:
+    """Solid angle (square degrees, azimuth x elevation) of the convex hull of an element's
+    outline points [K,3] (LiDAR frame): what the filter min_area_deg2 compares."""
+    p = np.asarray(outline_lidar, np.float64)
+    az = np.degrees(np.unwrap(np.arctan2(p[:, 1], p[:, 0])))
+    az = az + 360.0 * np.round((az[0] - az) / 360.0)
+    el = np.degrees(np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1])))
+    pts = np.stack([az, el], axis=1)
+    if len(pts) < 3 or np.ptp(pts[:, 0]) == 0 or np.ptp(pts[:, 1]) == 0:
+        return 0.0
+    return float(ConvexHull(pts).volume)  # in 2D, the hull's "volume" is its area
+
+
+def _candidate_pixels(x: np.ndarray, y: np.ndarray, lidar: SphericalLidar, grow_deg: float) -> np.ndarray | None:
+    """[P] flat pixel indices of the image box around an outline (continuous image coordinates
+    x, y) grown by grow_deg, None when it lies wholly above or below the image."""
+    H, W = lidar.shape
+    pad_x = grow_deg / (360.0 / W) + 1.0
+    el = lidar.elevations_deg
+    pad_y = grow_deg / float(np.min(-np.diff(el))) + 1.0
+    r0, r1 = int(np.floor(y.min() - pad_y)), int(np.ceil(y.max() + pad_y))
+    if r1 < 0 or r0 > H - 1:
         return None
-    if row["shape"] == CYLINDER:
-        # a convex hull needs seam-continuous columns: each vertex within half a turn of the first
-        xu = x + np.round((x[0] - x) / lidar.columns) * lidar.columns
-        hull = cv2.convexHull(np.stack([xu, y], axis=1).astype(np.float32)).reshape(-1, 2)
-        return hull[:, 0].astype(np.float64), hull[:, 1].astype(np.float64)
-    return x, y
+    rows = np.arange(max(r0, 0), min(r1, H - 1) + 1)
+    xu = x + np.round((x[0] - x) / W) * W  # seam-continuous, each within half a turn of the first
+    xu = unwrap(xu, W) if np.ptp(xu) > W / 2 else xu
+    c0, c1 = int(np.floor(xu.min() - pad_x)), int(np.ceil(xu.max() + pad_x))
+    cols = np.unique(np.arange(c0, c1 + 1) % W) if c1 - c0 < W else np.arange(W)
+    return (rows[:, None] * W + cols[None, :]).ravel()
 
 
-def _dilate(mask: np.ndarray, px: int) -> np.ndarray:
-    if px <= 0:
-        return mask
-    padded = np.pad(mask, ((0, 0), (px, px)), mode="wrap")  # columns wrap around the seam
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * px + 1, 2 * px + 1))
-    return cv2.dilate(padded, kernel)[:, px:-px]
+def element_hits(T_world_lidar: np.ndarray, table: pd.DataFrame, lidar: SphericalLidar, range_m: float,
+                 params: LabelParams = LabelParams()) -> Hits:
+    """The pixels each element within tau covers, undilated and grown (see the module doc)."""
+    return _hits(*_near_elements(table, se3.inverse(T_world_lidar), lidar, range_m), T_world_lidar, lidar, params)[0]
 
 
-def in_depth_interval(row: pd.Series, points_world: np.ndarray, params: LabelParams) -> np.ndarray:
-    """[N] bool: points inside the element's labelling volume (its shape plus its margin)."""
+def _hits(elements: list[_Element], dropped: dict[int, str], T_world_lidar: np.ndarray, lidar: SphericalLidar,
+          params: LabelParams) -> tuple[Hits, list[_Element]]:
+    """(the hits, the elements rendered)."""
+    R = se3.inverse(T_world_lidar)[:3, :3]
+    T_lw = se3.inverse(T_world_lidar)
+    dirs = lidar.directions().reshape(-1, 3)
+    grow = np.radians(params.dilate_deg)
+    dropped = dict(dropped)
+    parts, rendered = [], []
+    for el in elements:
+        row, element = el.row, int(el.row["element"])
+        if silhouette_area_deg2(el.outline) < params.min_area_deg2:
+            dropped[element] = "below min_area_deg2"
+            continue
+        pix = _candidate_pixels(el.x, el.y, lidar, params.dilate_deg)
+        if pix is None:
+            dropped[element] = "outside the vertical field of view"
+            continue
+        d = dirs[pix]
+        if row["shape"] == CYLINDER:
+            foot, top = se3.apply(T_lw, np.stack(cylinder_axis(row)))
+            core = cast_cylinder(d, foot, top, float(row["radius"]))
+            grown = cast_cylinder(d, foot, top, float(row["radius"]), grow)
+        else:
+            c = se3.apply(T_lw, np.array([[row["x"], row["y"], row["z"]]]))[0]
+            frame = (R @ plate_normal(row["yaw"]), R @ plate_across(row["yaw"]), R @ np.array([0.0, 0.0, 1.0]))
+            core = cast_plate(d, row["shape"], c, *frame, float(row["width"]), float(row["height"]))
+            grown = cast_plate(d, row["shape"], c, *frame, float(row["width"]), float(row["height"]), grow)
+        covered = np.isfinite(grown) | np.isfinite(core)
+        if not covered.any():
+            dropped[element] = "no beam meets it"
+            continue
+        depth = np.where(np.isfinite(core), core, grown)[covered]
+        parts.append((np.full(covered.sum(), element), pix[covered], depth, np.isfinite(core)[covered]))
+        rendered.append(el)
+    if not parts:
+        return Hits(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool), dropped), rendered
+    e, p, d, c = (np.concatenate(x) for x in zip(*parts))
+    return Hits(e.astype(np.int64), p.astype(np.int64), d, c, dropped), rendered
+
+
+def compose(hits: Hits, shape: tuple[int, int], dilated: bool) -> np.ndarray:
+    """[H,W] uint32 element id per pixel: the nearest undilated surface, and (dilated) where none
+    covers a pixel, the nearest grown rim. Ties go to the lower element id."""
+    H, W = shape
+    out = np.zeros(H * W, np.uint32)
+    for core in ((True, False) if dilated else (True,)):
+        sel = np.flatnonzero(hits.core == core)
+        if not core:
+            sel = sel[out[hits.pixel[sel]] == 0]
+        order = sel[np.lexsort((hits.element[sel], hits.depth[sel], hits.pixel[sel]))]
+        first = order[np.r_[True, np.diff(hits.pixel[order]) != 0]] if len(order) else order
+        out[hits.pixel[first]] = hits.element[first]
+    return out.reshape(H, W)
+
+
+# --------------------------------------------------------------------------- points
+
+
+def surface_distance(row: pd.Series, points_world: np.ndarray, params: LabelParams) -> np.ndarray:
+    """[N] how far (m) points lie from the element's surface, inf outside its labelling volume:
+    a cylinder grown by its margin (radially and beyond both ends); a plate's box, sign_depth_m
+    deep, inside its outline grown by dilate_deg at the point's range from the sensor."""
     if row["shape"] == CYLINDER:
         margin = params.margin_traffic_light_m if row["class"] == labels.TRAFFIC_LIGHT else params.margin_pole_m
         foot, top = cylinder_axis(row)
-        axis = (top - foot) / np.linalg.norm(top - foot)
+        length = float(np.linalg.norm(top - foot))
+        axis = (top - foot) / length
         rel = points_world - foot
         along = rel @ axis
-        radial = np.linalg.norm(rel - along[:, None] * axis, axis=1)
-        return (radial <= row["radius"] + margin) & (along >= -margin) & (along <= np.linalg.norm(top - foot) + margin)
-    normal = plate_normal(row["yaw"])
-    return np.abs((points_world - np.array([row["x"], row["y"], row["z"]])) @ normal) <= params.sign_depth_m / 2
+        radial = np.linalg.norm(rel - along[:, None] * axis, axis=1) - row["radius"]
+        beyond = np.maximum(-along, along - length)
+        inside = (radial <= margin) & (beyond <= margin)
+        return np.where(inside, np.maximum(np.abs(radial), np.maximum(beyond, 0.0)), np.inf)
+    raise ValueError("surface_distance of a plate needs the sensor position: use plate_distance")
+
+
+def plate_distance(row: pd.Series, points_world: np.ndarray, sensor_world: np.ndarray,
+                   params: LabelParams) -> np.ndarray:
+    """[N] distance (m) of points from a plate's plane, inf outside its box (see surface_distance)."""
+    rel = points_world - np.array([row["x"], row["y"], row["z"]])
+    plane = rel @ plate_normal(row["yaw"])
+    sdf = plate_sdf(row["shape"], rel @ plate_across(row["yaw"]), rel[:, 2], row["width"], row["height"])
+    reach = np.radians(params.dilate_deg) * np.linalg.norm(points_world - sensor_world, axis=1)
+    inside = (np.abs(plane) <= params.sign_depth_m / 2) & (sdf <= reach)
+    return np.where(inside, np.abs(plane), np.inf)
+
+
+def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Element], lidar: SphericalLidar,
+                 params: LabelParams) -> tuple[np.ndarray, np.ndarray]:
+    """([N] uint8 class, [N] uint32 element) of points [N,3] (LiDAR frame): the rendered elements'
+    labelling volumes, nearest surface first (see the module doc)."""
+    n = len(xyz)
+    best = np.full(n, np.inf)
+    owner = np.zeros(n, np.uint32)
+    cls = np.zeros(n, np.uint8)
+    if n == 0 or not elements:
+        return cls, owner
+    x, y, _ = image_coords(xyz, lidar)
+    W = lidar.columns
+    order = np.argsort(x, kind="stable")  # points by column coordinate: each element takes a window
+    xs = x[order]
+    col_deg, row_deg = 360.0 / W, float(np.min(-np.diff(lidar.elevations_deg)))
+    reach_m = max(params.margin_pole_m, params.margin_traffic_light_m, params.sign_depth_m)
+    sensor = T_world_lidar[:3, 3]
+    for el in elements:
+        row = el.row
+        # a point of the volume lies within reach_m (+ the dilation) of the outline: that angle
+        # at the outline's nearest range, in columns and rows, bounds the points to test
+        near_m = max(float(np.hypot(el.outline[:, 0], el.outline[:, 1]).min()), 0.3)
+        pad_deg = np.degrees(np.arctan2(reach_m, near_m)) + params.dilate_deg
+        xu = el.x + np.round((el.x[0] - el.x) / W) * W
+        lo, hi = xu.min() - pad_deg / col_deg - 1.0, xu.max() + pad_deg / col_deg + 1.0
+        windows = [(lo, hi)] if hi - lo < W else [(-np.inf, np.inf)]
+        windows += [(lo + s, hi + s) for s in (-W, W) if hi - lo < W]  # the same window across the seam
+        cand = np.unique(np.concatenate([order[np.searchsorted(xs, a):np.searchsorted(xs, b, "right")]
+                                         for a, b in windows]))
+        cand = cand[(y[cand] >= el.y.min() - pad_deg / row_deg - 1.0) & (y[cand] <= el.y.max() + pad_deg / row_deg + 1.0)]
+        if len(cand) == 0:
+            continue
+        world = se3.apply(T_world_lidar, xyz[cand])
+        if row["shape"] == CYLINDER:
+            dist = surface_distance(row, world, params)
+        else:
+            dist = plate_distance(row, world, sensor, params)
+        better = dist < best[cand]
+        idx = cand[better]
+        best[idx] = dist[better]
+        owner[idx] = int(row["element"])
+        cls[idx] = int(row["class"])
+    return cls, owner
 
 
 def render_xdmap(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataFrame, lidar: SphericalLidar,
                  range_m: float, params: LabelParams = LabelParams()) -> Labels:
     """Labels of one scan: xyz [N,3] in the LiDAR frame of the reference pose T_world_lidar, from
     the map elements within range_m (the variant's tau, see :func:`within_range`)."""
-    H, W = lidar.shape
-    semantic = np.zeros((H, W), np.uint8)
-    instance = np.zeros((H, W), np.uint32)
-    n = len(xyz)
-    point_sem = np.zeros(n, np.uint8)
-    point_inst = np.zeros(n, np.uint32)
-    if len(table) == 0:
-        return Labels(semantic, instance, point_sem, point_inst)
-    T_lw = se3.inverse(T_world_lidar)
-    centre = se3.apply(T_lw, centres(table))
-    distance = np.hypot(centre[:, 0], centre[:, 1])
-    near = np.flatnonzero(within_range(centre, range_m))
-    xyz = np.asarray(xyz, np.float64)
-    row_px, col_px, _, valid = lidar.project(xyz)
-    segments = []
-    for k in near[np.argsort(-distance[near], kind="stable")]:  # far to near
-        row = table.iloc[k]
-        poly = silhouette(row, T_lw, lidar)
-        if poly is None:
-            continue
-        mask = np.zeros((H, W), np.uint8)
-        fill_polygon(mask, *poly)
-        if mask.sum() < params.min_pixels:
-            continue
-        mask = _dilate(mask, params.dilate_px).astype(bool)
-        semantic[mask] = int(row["class"])
-        instance[mask] = int(row["element"])
-        segments.append((row, mask))
-    # points grouped by pixel once, so that each segment visits only the points in its pixels
-    pix = np.where(valid, np.maximum(row_px, 0).astype(np.int64) * W + col_px, -1)
-    order = np.argsort(pix, kind="stable")
-    sorted_pix = pix[order]
-    for row, mask in segments:  # nearer later: they overwrite
-        seg = np.flatnonzero(mask.ravel())
-        lo, hi = np.searchsorted(sorted_pix, seg, "left"), np.searchsorted(sorted_pix, seg, "right")
-        counts = hi - lo
-        starts = np.repeat(lo - np.r_[0, np.cumsum(counts)[:-1]], counts)
-        candidates = order[starts + np.arange(counts.sum())]  # in the 2D shape; then the depth test
-        hit = candidates[in_depth_interval(row, se3.apply(T_world_lidar, xyz[candidates]), params)]
-        point_sem[hit] = int(row["class"])
-        point_inst[hit] = int(row["element"])
-    return Labels(semantic, instance, point_sem, point_inst)
+    hits, rendered = _hits(*_near_elements(table, se3.inverse(T_world_lidar), lidar, range_m), T_world_lidar, lidar,
+                           params)
+    instance = compose(hits, lidar.shape, dilated=True)
+    instance0 = compose(hits, lidar.shape, dilated=False)
+    class_of = np.zeros(int(table["element"].max()) + 1 if len(table) else 1, np.uint8)
+    if len(table):
+        class_of[table["element"].astype(int).to_numpy()] = table["class"].astype(int).to_numpy()
+    point_sem, point_inst = label_points(np.asarray(xyz, np.float64).reshape(-1, 3), T_world_lidar, rendered, lidar,
+                                         params)
+    return Labels(class_of[instance], instance, point_sem, point_inst, class_of[instance0], instance0)

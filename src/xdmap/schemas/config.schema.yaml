@@ -390,8 +390,8 @@ $defs:
         description: Variants exported as SemanticKITTI (.bin + .label + yaml) and COCO panoptic (PNG + JSON) to results/exports/{variant}/{seq}/.
         items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
         default: [xdmap_r50_f10_mc]
-      min_pixels: {type: integer, minimum: 1, default: 2, description: XD-MAP segments with fewer pixels are dropped.}
-      dilate_px: {type: integer, minimum: 0, maximum: 5, default: 1, description: Dilation of each XD-MAP segment (px).}
+      min_area_deg2: {type: number, minimum: 0, default: 0.12, description: "XD-MAP elements whose silhouette covers less of the view are not rendered (square degrees of azimuth x elevation; the paper's 2 pixels of a 128 x 1812 sensor are 0.12). An angle, so it keeps the same objects at any resolution."}
+      dilate_deg: {type: number, minimum: 0, maximum: 2, default: 0.1987, description: "Dilation of every XD-MAP primitive (degrees at its range; the paper's one pixel of 1812 columns is 0.1987). Grown rims fill only pixels no primitive covers. 0: no dilation."}
       margin_traffic_light_m: {type: number, minimum: 0, default: 0.05, description: Radius margin of traffic lights for 3D labels (m).}
       margin_pole_m: {type: number, minimum: 0, default: 0.07, description: Radius margin of poles for 3D labels (m).}
       sign_depth_m: {type: number, exclusiveMinimum: 0, default: 0.10, description: Signs are extruded to boxes this deep for 3D labels (m).}
