@@ -47,7 +47,7 @@ def planned_jobs(output: str) -> dict[str, int]:
 PER_SEQUENCE = ("simulate_drive", "check_drive", "detect", "estimate_poses", "pose_quality", "split", "fit_map",
                 "map_quality", "reproject")
 GLOBAL = ("effective_config", "pose_table", "split_check", "map_table", "table1", "reprojection_table", "label_table",
-          "all", "model_tables", "prediction_figures")
+          "all", "model_tables", "prediction_figures", "label_breakdown_table")
 
 
 def expected_jobs(config: dict, sequences: int | None = None, cities: int | None = None,
@@ -58,7 +58,9 @@ def expected_jobs(config: dict, sequences: int | None = None, cities: int | None
     C = len(config["cities"]) if cities is None else cities
     V, E = len(config["labels"]["variants"]), len(config["labels"]["export"])
     jobs = {rule: S for rule in PER_SEQUENCE}
+    B = len(config["evaluation"]["breakdown_variants"])
     jobs.update({"render_labels": V * S, "label_quality": V * S, "export_labels": E * S, "network_inputs": 2 * S,
+                 "label_breakdown": B * S,
                  "build_city": C, "plot_city": len(config["cities"]), "label_figures": label_figures})
     jobs.update({rule: 1 for rule in GLOBAL})
     # training and evaluation read every sequence: an edit anywhere retrains everything
@@ -85,11 +87,12 @@ def test_outputs_are_exactly_the_expected_ones(run):
              "map.parquet", "map_rejected.parquet", "map.ply", "map_quality_counts.parquet",
              "map_quality_errors.parquet", "reprojection.parquet"])
     assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == sorted(
-        [f"{name}.{ext}" for name in ("pose_quality", "map_quality", "reprojection", "label_quality")
+        [f"{name}.{ext}" for name in ("pose_quality", "map_quality", "reprojection", "label_quality",
+                                      "label_by_distance", "label_losses", "label_loss_objects")
          for ext in ("csv", "md")]
         + ["table1.csv", "table1.md", "table1.tex"] + [Path(p).name for p in targets.model_table_outputs()])
     assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == [
-        "city_tiny.png", "instance_size_vs_distance.png", "label_overlays.png", "predictions.png",
+        "city_tiny.png", "instance_size_vs_distance.png", "label_breakdown.png", "label_overlays.png", "predictions.png",
         "predictions_bev.png", "reprojection_ci_a.png", "reprojection_ci_b.png", "split.png"]
     for task, variant, k in targets.training_runs(CI):  # the model folders hold these and no resume state
         folder = run / "results" / "models" / task / variant / f"seed{k}"
@@ -281,6 +284,24 @@ def test_labels_of_every_variant_and_their_quality(run):
     assert pooled.loc["xdmap_r50_f10_mc", "miou3d"] > pooled.loc["xdmap_r50_f10_nomc", "miou3d"]
     assert pooled.loc["xdmap_r50_f10_mc", "miou2d"] > pooled.loc["b2_r50_f10_mc", "miou2d"]
     assert pooled.loc["xdmap_r50_f10_mc", "miou3d"] > pooled.loc["b1_r50_f10_mc", "miou3d"]
+
+
+def test_the_label_breakdown_accounts_for_every_truth_pixel_and_point(run):
+    """The losses by reason plus the labelled pixels are the truth pixels of each class, and
+    the truth counts by distance and by reason agree with the label-quality confusion."""
+    losses = pd.read_csv(run / "results" / "tables" / "label_losses.csv")
+    by_distance = pd.read_csv(run / "results" / "tables" / "label_by_distance.csv")
+    quality = pd.read_csv(run / "results" / "tables" / "label_quality.csv")
+    q = quality[(quality["variant"] == "xdmap_r50_f10_mc") & (quality["sequence"] == "all")].iloc[0]
+    for name in ("pole", "traffic_light", "traffic_sign"):
+        part = losses[(losses["variant"] == "xdmap_r50_f10_mc") & (losses["class"] == name)]
+        assert np.isclose(part["pixel_share"].sum(), 100.0) and np.isclose(part["point_share"].sum(), 100.0)
+        truth_px = part["pixels"].sum()
+        d2 = by_distance[(by_distance["kind"] == "2d") & (by_distance["class"] == name)]
+        assert d2["truth"].sum() == truth_px
+        labelled = part.loc[part["reason"] == "labelled", "pixels"].iat[0]
+        assert np.isclose(100 * labelled / truth_px, q[f"recall2d_{name}"], atol=1e-6)
+    assert (run / "results" / "figures" / "label_breakdown.png").stat().st_size > 10_000
 
 
 def test_label_figures_show_the_labels_in_their_class_colours(run):

@@ -250,6 +250,19 @@ REPROJECTION = TableArtifact("reprojection", _columns({
     "iou_map": F64, "iou_detector": F64}),
     doc="per scored frame and visible true instance: IoU of the map's mask and of the detector's")
 
+LABEL_DISTANCE = TableArtifact("label_distance", _columns({
+    "variant": STR, "sequence": STR, "kind": STR, "bin": I64, "bin_m": F64, "ref": I64, "pred": I64, "count": I64}),
+    keys=("variant", "sequence"),
+    doc="""confusion counts of XD-MAP labels by distance: kind (2d, 2d_undilated, 3d), distance bin
+(floor(horizontal distance / bin_m), the last open), reference and predicted class (-1: none)""")
+
+LABEL_LOSSES = TableArtifact("label_losses", _columns({
+    "variant": STR, "sequence": STR, "truth_instance": I64, "class": I64, "reason": STR, "pixels": I64,
+    "points": I64}),
+    keys=("variant", "sequence"),
+    doc="""per truth instance and class: truth pixels and points under reason "", and those lost
+to each reason of xdmap.render.breakdown.REASONS""")
+
 
 def load_poses(path: str | Path, **expect: str) -> "Poses":
     """poses.parquet with its values checked (finite, strictly increasing times) and its track."""

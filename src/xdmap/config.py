@@ -98,10 +98,12 @@ def _check_references(config: dict, source: str) -> None:
     if detector["kind"] == "imported" and None in (detector["imported"]["json"], detector["imported"]["png_dir"]):
         raise ConfigError(f"{source}: detector.imported.json and png_dir: expected paths with {{seq}} "
                           "(detector.kind is imported)")
-    missing = [v for v in config["labels"]["export"] if v not in config["labels"]["variants"]]
-    if missing:
-        raise ConfigError(f"{source}: labels.export: {', '.join(missing)} not in labels.variants "
-                          "(expected variants that are rendered)")
+    for key, chosen in (("labels.export", config["labels"]["export"]),
+                        ("evaluation.breakdown_variants", config["evaluation"]["breakdown_variants"])):
+        missing = [v for v in chosen if v not in config["labels"]["variants"]]
+        if missing:
+            raise ConfigError(f"{source}: {key}: {', '.join(missing)} not in labels.variants "
+                              "(expected variants that are rendered)")
     _check_training(config, source)
     lidar = config["sensors"]["lidar"]
     if lidar["elevations_deg"] is None and lidar["fov_up_deg"] <= lidar["fov_down_deg"]:

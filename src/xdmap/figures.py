@@ -175,3 +175,37 @@ def size_vs_distance(sizes: pd.DataFrame, bin_m: float = 10.0) -> Figure:
     fig.suptitle("XD-MAP instances in the range image: size against distance")
     fig.tight_layout()
     return fig
+
+
+def label_breakdown(by_distance: pd.DataFrame, losses: pd.DataFrame) -> Figure:
+    """Per XD-MAP variant (rows): IoU by distance per class (2D dilated solid, undilated dashed,
+    3D dotted), and the share of each class's truth pixels lost to each reason."""
+    variants = sorted(set(by_distance["variant"]) | set(losses["variant"]))
+    fig, axes = plt.subplots(max(len(variants), 1), 2, figsize=(13, 3.6 * max(len(variants), 1)), dpi=110,
+                             squeeze=False)
+    styles = {"2d": "-", "2d_undilated": "--", "3d": ":"}
+    for row, variant in zip(axes, variants):
+        ax = row[0]
+        part = by_distance[by_distance["variant"] == variant]
+        for c in labels.OBJECT_CLASSES:
+            name = labels.class_name(c)
+            for kind, style in styles.items():
+                sel = part[(part["class"] == name) & (part["kind"] == kind)]
+                ax.plot(sel["from_m"], sel["iou"], style, color=class_colour(c), marker=".",
+                        label=f"{name} {kind}")
+        ax.set(xlabel="distance from the sensor (m, bin start)", ylabel="IoU (%)", ylim=(0, 100),
+               title=f"{variant}: label IoU by distance")
+        ax.legend(fontsize=6, ncol=3)
+        ax = row[1]
+        lost = losses[(losses["variant"] == variant) & (losses["reason"] != "labelled")]
+        reasons = list(dict.fromkeys(lost["reason"]))
+        width = 0.8 / max(len(labels.OBJECT_CLASSES), 1)
+        for j, c in enumerate(labels.OBJECT_CLASSES):
+            sel = lost[lost["class"] == labels.class_name(c)].set_index("reason").reindex(reasons)
+            ax.bar(np.arange(len(reasons)) + (j - 1) * width, sel["pixel_share"].fillna(0.0), width,
+                   color=class_colour(c), label=labels.class_name(c))
+        ax.set_xticks(np.arange(len(reasons)), reasons, rotation=30, ha="right", fontsize=7)
+        ax.set(ylabel="truth pixels lost (% of the class)", title=f"{variant}: why 2D pixels are lost")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig

@@ -52,6 +52,9 @@ def final_targets(config: dict) -> list[str]:
     targets += [f"results/figures/reprojection_{seq}.png" for seq in seqs]
     targets += ["results/tables/map_quality.csv", "results/tables/table1.csv", "results/tables/reprojection.csv"]
     targets += ["results/tables/label_quality.csv"]
+    if config["evaluation"]["breakdown_variants"]:
+        targets += ["results/tables/label_by_distance.csv", "results/tables/label_losses.csv",
+                    "results/figures/label_breakdown.png"]
     targets += [f"results/exports/{v}/{seq}" for v in config["labels"]["export"] for seq in seqs]
     targets += [f"results/inputs/{mc}/{seq}/inputs.npz" for mc in ("mc", "nomc") for seq in seqs]
     if figure_variants(config):

@@ -72,6 +72,75 @@ rule label_table:
         "../scripts/label_table.py"
 
 
+rule label_breakdown:
+    input:
+        drive="results/drives/{seq}",
+        labels="results/labels/{variant}/{seq}/labels.npz",
+        map="results/{seq}/map.parquet",
+        errors="results/{seq}/map_quality_errors.parquet",
+        poses="results/{seq}/poses.parquet",
+    output:
+        distance="results/labels/{variant}/{seq}/breakdown_distance.parquet",
+        losses="results/labels/{variant}/{seq}/breakdown_losses.parquet",
+    log:
+        "results/logs/label_breakdown/{variant}/{seq}.log",
+    benchmark:
+        "results/benchmarks/label_breakdown/{variant}/{seq}.tsv"
+    conda:
+        ENV
+    resources:
+        mem_mb=2000,
+        runtime=60,
+    params:
+        labels=config["labels"],
+        bin_m=config["evaluation"]["breakdown_bin_m"],
+        bins=config["evaluation"]["breakdown_bins"],
+    script:
+        "../scripts/label_breakdown.py"
+
+
+rule label_breakdown_table:
+    input:
+        distance=expand(
+            "results/labels/{variant}/{seq}/breakdown_distance.parquet",
+            variant=config["evaluation"]["breakdown_variants"],
+            seq=config["sequences"],
+        ),
+        losses=expand(
+            "results/labels/{variant}/{seq}/breakdown_losses.parquet",
+            variant=config["evaluation"]["breakdown_variants"],
+            seq=config["sequences"],
+        ),
+    output:
+        distance_csv=report(
+            "results/tables/label_by_distance.csv",
+            caption="../report/label_breakdown.rst",
+            category="Labels",
+        ),
+        distance_md="results/tables/label_by_distance.md",
+        losses_csv=report(
+            "results/tables/label_losses.csv",
+            caption="../report/label_breakdown.rst",
+            category="Labels",
+        ),
+        losses_md="results/tables/label_losses.md",
+        objects_csv="results/tables/label_loss_objects.csv",
+        objects_md="results/tables/label_loss_objects.md",
+        figure=report(
+            "results/figures/label_breakdown.png",
+            caption="../report/label_breakdown.rst",
+            category="Labels",
+        ),
+    log:
+        "results/logs/label_breakdown_table.log",
+    benchmark:
+        "results/benchmarks/label_breakdown_table.tsv"
+    conda:
+        ENV
+    script:
+        "../scripts/label_breakdown_table.py"
+
+
 rule export_labels:
     input:
         drive="results/drives/{seq}",

@@ -6,11 +6,13 @@ the paper's section 4.1), all around the car.
                 definition of distance that rendering and scoring share), whose silhouette
                 covers at least min_area_deg2 square degrees of the sensor's view (an angle,
                 so the filter means the same at any resolution)
-    pixels    = ray cast: the beam through each pixel's centre (its row's elevation, its
-                column's centre azimuth, as the sensor fires) is intersected with each
-                primitive exactly (:func:`cast_cylinder`, :func:`cast_plate`); the nearest
-                surface *at that pixel* wins (a per-pixel z-buffer, not an order of whole
-                elements: a sign seen from behind keeps the pixels its post does not cover)
+    pixels    = ray cast: each pixel's beam is intersected with each primitive exactly
+                (:func:`cast_cylinder`, :func:`cast_plate`), and the nearest surface *at that
+                pixel* wins (a per-pixel z-buffer, not an order of whole elements: a sign seen
+                from behind keeps the pixels its post does not cover). A pixel's beam is the
+                direction of the return it holds (:func:`pixel_beams`: the label describes that
+                return, wherever deskewing moved it inside the pixel), and the pixel's centre
+                where it holds none
     dilation  = each primitive grown by the angle dilate_deg at its range (its radius and
                 ends for a cylinder, its outline in its plane for a plate); the grown rims fill
                 only pixels that no primitive covers undilated, nearest rim first. An angle,
@@ -42,7 +44,7 @@ from xdmap.geometry import se3
 from xdmap.geometry.primitives import (CYLINDER, centres, cylinder_axis, cylinder_surface, plate_across, plate_corners,
                                        plate_normal, plate_sdf)
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.render.range_image import image_coords, unwrap
+from xdmap.render.range_image import image_coords, project_points, unwrap
 
 
 
@@ -197,17 +199,30 @@ def _candidate_pixels(x: np.ndarray, y: np.ndarray, lidar: SphericalLidar, grow_
 
 
 def element_hits(T_world_lidar: np.ndarray, table: pd.DataFrame, lidar: SphericalLidar, range_m: float,
-                 params: LabelParams = LabelParams()) -> Hits:
-    """The pixels each element within tau covers, undilated and grown (see the module doc)."""
-    return _hits(*_near_elements(table, se3.inverse(T_world_lidar), lidar, range_m), T_world_lidar, lidar, params)[0]
+                 params: LabelParams = LabelParams(), xyz: np.ndarray = np.zeros((0, 3))) -> Hits:
+    """The pixels each element within tau covers, undilated and grown (see the module doc), for a
+    scan xyz [N,3] (LiDAR frame; none: every pixel's beam through its centre)."""
+    return _hits(*_near_elements(table, se3.inverse(T_world_lidar), lidar, range_m), T_world_lidar, lidar, params,
+                 pixel_beams(xyz, lidar))[0]
+
+
+def pixel_beams(xyz: np.ndarray, lidar: SphericalLidar) -> np.ndarray:
+    """[H*W,3] unit beam of every pixel (LiDAR frame): towards the return the pixel holds (the
+    range image's z-buffer winner), through the pixel's centre where it holds none."""
+    dirs = lidar.directions().reshape(-1, 3).copy()
+    if len(xyz):
+        index = project_points(xyz, lidar).index.ravel()
+        held = index >= 0
+        p = np.asarray(xyz, np.float64)[index[held]]
+        dirs[held] = p / np.linalg.norm(p, axis=1, keepdims=True)
+    return dirs
 
 
 def _hits(elements: list[_Element], dropped: dict[int, str], T_world_lidar: np.ndarray, lidar: SphericalLidar,
-          params: LabelParams) -> tuple[Hits, list[_Element]]:
-    """(the hits, the elements rendered)."""
+          params: LabelParams, dirs: np.ndarray) -> tuple[Hits, list[_Element]]:
+    """(the hits, the elements rendered); dirs: [H*W,3] the pixels' beams (:func:`pixel_beams`)."""
     R = se3.inverse(T_world_lidar)[:3, :3]
     T_lw = se3.inverse(T_world_lidar)
-    dirs = lidar.directions().reshape(-1, 3)
     grow = np.radians(params.dilate_deg)
     dropped = dict(dropped)
     parts, rendered = [], []
@@ -261,10 +276,12 @@ def compose(hits: Hits, shape: tuple[int, int], dilated: bool) -> np.ndarray:
 # --------------------------------------------------------------------------- points
 
 
-def surface_distance(row: pd.Series, points_world: np.ndarray, params: LabelParams) -> np.ndarray:
-    """[N] how far (m) points lie from the element's surface, inf outside its labelling volume:
-    a cylinder grown by its margin (radially and beyond both ends); a plate's box, sign_depth_m
-    deep, inside its outline grown by dilate_deg at the point's range from the sensor."""
+def volume_distance(row: dict | pd.Series, points_world: np.ndarray, sensor_world: np.ndarray,
+                    params: LabelParams) -> np.ndarray:
+    """[N] how far (m) points [N,3] (world) lie from the element's surface, inf outside its
+    labelling volume: a cylinder grown by its margin (radially and beyond both ends); a plate's
+    box, sign_depth_m deep, inside its outline grown by dilate_deg at the point's range from the
+    sensor (sensor_world [3])."""
     if row["shape"] == CYLINDER:
         margin = params.margin_traffic_light_m if row["class"] == labels.TRAFFIC_LIGHT else params.margin_pole_m
         foot, top = cylinder_axis(row)
@@ -276,12 +293,6 @@ def surface_distance(row: pd.Series, points_world: np.ndarray, params: LabelPara
         beyond = np.maximum(-along, along - length)
         inside = (radial <= margin) & (beyond <= margin)
         return np.where(inside, np.maximum(np.abs(radial), np.maximum(beyond, 0.0)), np.inf)
-    raise ValueError("surface_distance of a plate needs the sensor position: use plate_distance")
-
-
-def plate_distance(row: pd.Series, points_world: np.ndarray, sensor_world: np.ndarray,
-                   params: LabelParams) -> np.ndarray:
-    """[N] distance (m) of points from a plate's plane, inf outside its box (see surface_distance)."""
     rel = points_world - np.array([row["x"], row["y"], row["z"]])
     plane = rel @ plate_normal(row["yaw"])
     sdf = plate_sdf(row["shape"], rel @ plate_across(row["yaw"]), rel[:, 2], row["width"], row["height"])
@@ -323,10 +334,7 @@ def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Ele
         if len(cand) == 0:
             continue
         world = se3.apply(T_world_lidar, xyz[cand])
-        if row["shape"] == CYLINDER:
-            dist = surface_distance(row, world, params)
-        else:
-            dist = plate_distance(row, world, sensor, params)
+        dist = volume_distance(row, world, sensor, params)
         better = dist < best[cand]
         idx = cand[better]
         best[idx] = dist[better]
@@ -339,13 +347,19 @@ def render_xdmap(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataFrame
                  range_m: float, params: LabelParams = LabelParams()) -> Labels:
     """Labels of one scan: xyz [N,3] in the LiDAR frame of the reference pose T_world_lidar, from
     the map elements within range_m (the variant's tau, see :func:`within_range`)."""
+    return render_with_hits(xyz, T_world_lidar, table, lidar, range_m, params)[0]
+
+
+def render_with_hits(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataFrame, lidar: SphericalLidar,
+                     range_m: float, params: LabelParams = LabelParams()) -> tuple[Labels, Hits]:
+    """:func:`render_xdmap`, and the hits it composed (what the loss breakdown reads)."""
+    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     hits, rendered = _hits(*_near_elements(table, se3.inverse(T_world_lidar), lidar, range_m), T_world_lidar, lidar,
-                           params)
+                           params, pixel_beams(xyz, lidar))
     instance = compose(hits, lidar.shape, dilated=True)
     instance0 = compose(hits, lidar.shape, dilated=False)
     class_of = np.zeros(int(table["element"].max()) + 1 if len(table) else 1, np.uint8)
     if len(table):
         class_of[table["element"].astype(int).to_numpy()] = table["class"].astype(int).to_numpy()
-    point_sem, point_inst = label_points(np.asarray(xyz, np.float64).reshape(-1, 3), T_world_lidar, rendered, lidar,
-                                         params)
-    return Labels(class_of[instance], instance, point_sem, point_inst, class_of[instance0], instance0)
+    point_sem, point_inst = label_points(xyz, T_world_lidar, rendered, lidar, params)
+    return Labels(class_of[instance], instance, point_sem, point_inst, class_of[instance0], instance0), hits

@@ -372,6 +372,13 @@ $defs:
       max_route_m: {type: number, exclusiveMinimum: 0, default: 50, description: Objects and elements farther from the route are not scored (m).}
       min_detections: {type: integer, minimum: 1, default: 3, description: True objects seen by fewer detections are not scored.}
       reprojection_every: {type: integer, minimum: 1, default: 5, description: Reprojection IoU is scored on every n-th frame.}
+      breakdown_variants:
+        type: array
+        description: "XD-MAP variants whose label losses are broken down by distance and by reason (rule label_breakdown; tables label_by_distance, label_losses, label_loss_objects)."
+        items: {type: string, pattern: "^xdmap_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [xdmap_r50_f10_mc]
+      breakdown_bin_m: {type: number, exclusiveMinimum: 0, default: 10, description: Width of the distance bins of the label breakdown (m); the last of breakdown_bins is open-ended.}
+      breakdown_bins: {type: integer, minimum: 1, maximum: 100, default: 10, description: Number of distance bins of the label breakdown.}
       reprojection_range_m: {type: number, exclusiveMinimum: 0, default: 60, description: Elements farther than this are not drawn into the camera (m).}
       reprojection_min_pixels: {type: integer, minimum: 1, default: 10, description: True instances with fewer visible pixels in a frame are not scored for reprojection.}
   labels:

@@ -1,0 +1,96 @@
+"""The label loss breakdown: with the true objects as the map, every loss has a known reason."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from xdmap import artifacts, labels
+from xdmap.artifacts import SequenceLabels
+from xdmap.drive import RawDrive
+from xdmap.mapping.quality import truth_elements
+from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.render.breakdown import REASONS, breakdown, distance_table, loss_table, object_table
+from xdmap.render.xdmap_labels import LabelParams, render_xdmap
+
+VARIANT = "xdmap_r50_f10_mc"
+
+
+def truth_map(drive: RawDrive) -> pd.DataFrame:
+    """The drive's true poles, traffic lights and signs as map rows (element id = truth instance)."""
+    rows = []
+    for _, o in truth_elements(drive.truth_objects()).iterrows():
+        row = {c: np.nan for c in artifacts.MAP.names}
+        row.update(element=int(o["truth_instance"]), shape=o["shape"], x=o["x"], y=o["y"], z=o["z"],
+                   height=o["height"], n_detections=0, n_views=0, n_points=0, n_rays=0, facing="", detections=[],
+                   **{"class": int(o["label"])})
+        if o["shape"] == "cylinder":
+            row.update(radius=o["radius"], tilt_x=0.0, tilt_y=0.0)
+        else:
+            row.update(width=o["width"], yaw=o["yaw"])
+        rows.append(row)
+    return artifacts.MAP.conform(pd.DataFrame(rows))
+
+
+def _render(drive: RawDrive, track: PoseTrack, table: pd.DataFrame, frames: np.ndarray) -> SequenceLabels:
+    sem, inst, sem0, psem, pinst, offsets = [], [], [], [], [], [0]
+    for f in frames:
+        xyz = scan_at_reference(drive, int(f), track, True)
+        T = track.at(np.array([drive.trigger_time(int(f))]))[0] @ drive.meta.T_vehicle_lidar
+        out = render_xdmap(xyz, T, table, drive.meta.lidar, 50.0)
+        sem.append(out.semantic), inst.append(out.instance), sem0.append(out.semantic_undilated)
+        psem.append(out.point_semantic), pinst.append(out.point_instance)
+        offsets.append(offsets[-1] + len(out.point_semantic))
+    return SequenceLabels(VARIANT, drive.meta.sequence, frames.astype(np.int64), np.stack(sem), np.stack(inst),
+                          np.stack(sem0), np.array(offsets, np.int64), np.concatenate(psem), np.concatenate(pinst))
+
+
+@pytest.fixture(scope="module")
+def scene(ci_drive):
+    drive = RawDrive.open(ci_drive)
+    t, T = RawDrive.poses_matrix(drive.truth_poses())
+    track = PoseTrack(t, T, margin_s=0.1)
+    return drive, track, truth_map(drive), drive.frames["frame"].to_numpy()[10:40:3]
+
+
+def _losses(scene, table):
+    drive, track, _, frames = scene
+    element_of = {int(e): int(e) for e in truth_map(drive)["element"]}
+    return breakdown(drive, _render(drive, track, table, frames), table, element_of, track, LabelParams())
+
+
+def test_a_missing_or_shortened_element_loses_its_pixels_to_that_reason(scene):
+    drive, track, table, frames = scene
+    _, full = _losses(scene, table)
+    truth = full[full["reason"] == ""].groupby("truth_instance")["pixels"].sum()
+    lost = full[full["reason"] != ""].groupby("truth_instance")["pixels"].sum().reindex(truth.index, fill_value=0)
+    poles = table[(table["class"] == labels.POLE) & (table["height"] > 4.0)]["element"]
+    seen = [int(e) for e in poles if truth.get(int(e), 0) >= 20]
+    assert len(seen) >= 2, "the ci drive sees at least two tall poles in these frames"
+    # the true map labels almost every pixel of these poles (what it loses has a named reason)
+    assert (lost[seen] <= 0.1 * truth[seen]).all()
+    assert set(full["reason"]) <= {"", *REASONS}
+    gone, short = seen[0], seen[1]
+    edited = table[table["element"] != gone].copy()
+    edited.loc[edited["element"] == short, "height"] *= 0.4
+    _, losses = _losses(scene, edited)
+    by = losses[losses["reason"] != ""].pivot_table(index="truth_instance", columns="reason", values="pixels",
+                                                    aggfunc="sum", fill_value=0)
+    # the removed pole: its pixels lost, each to "not mapped" (a neighbour's rim may keep a few)
+    assert by.loc[gone, "not mapped"] == by.loc[gone].sum() >= 0.9 * truth[gone]
+    # the shortened pole: its upper pixels are lost, nearly all to "height"
+    extra = by.loc[short].sum() - lost.get(short, 0)
+    assert extra > 0 and by.loc[short, "height"] >= 0.9 * extra
+
+
+def test_breakdown_tables_sum_to_the_truth(scene):
+    drive, track, table, frames = scene
+    distance, losses = _losses(scene, table)
+    by_reason = loss_table(losses)
+    for name, part in by_reason.groupby("class"):
+        assert np.isclose(part["pixel_share"].sum(), 100.0) and np.isclose(part["point_share"].sum(), 100.0)
+        d3 = distance_table(distance).query("kind == '3d' and `class` == @name")
+        assert d3["truth"].sum() == part["points"].sum()
+    top = object_table(losses, top=3)
+    assert len(top) <= 3 and (top["lost_pixels"].diff().dropna() <= 0).all()

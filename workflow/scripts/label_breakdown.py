@@ -1,0 +1,19 @@
+"""Break one XD-MAP variant's label losses of one sequence down by distance and by reason."""
+# `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
+
+from xdmap import artifacts, logs
+from xdmap.drive import RawDrive
+from xdmap.mapping.reproject import matched_elements
+from xdmap.render.breakdown import breakdown
+from xdmap.render.sequence import RenderParams
+
+logs.to_file(snakemake.log[0])
+labels = artifacts.load_labels(snakemake.input.labels)
+distance, losses = breakdown(RawDrive.open(snakemake.input.drive), labels, artifacts.MAP.load(snakemake.input.map),
+                             matched_elements(artifacts.MAP_ERRORS.load(snakemake.input.errors)),
+                             artifacts.load_poses(snakemake.input.poses).track,
+                             RenderParams.from_config(snakemake.params.labels).labels,
+                             snakemake.params.bin_m, snakemake.params.bins)
+keys = {"variant": labels.variant, "sequence": labels.sequence}
+artifacts.LABEL_DISTANCE.save(snakemake.output.distance, distance, **keys)
+artifacts.LABEL_LOSSES.save(snakemake.output.losses, losses, **keys)
