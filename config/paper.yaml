@@ -34,6 +34,12 @@ split:
 # The paper's training settings (for a GPU cluster): Mask2Former Swin-T, AdamW at base lr 1e-4 with
 # the backbone at 0.4x, poly schedule, 80k iterations at batch 10 (semantic) and 68k at batch 16
 # (panoptic); Cylinder3D at its published size, AdamW lr 1e-3, weight decay 0.01, 12 epochs at batch 16.
+# The paper's label rendering: a one-pixel dilation and a two-pixel minimum segment of its
+# 128 x 1812 sensor, as the angles the workflow uses at any resolution (README: XD-MAP labels).
+labels:
+  dilate_deg: 0.1987     # 360 / 1812
+  min_area_deg2: 0.12    # 2 x (360 / 1812) x (40 / 128)
+
 training:
   device: cuda
   threads: 8

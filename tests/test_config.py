@@ -93,6 +93,11 @@ def test_paper_config_has_the_paper_sensor_sizes():
     assert (cfg["sensors"]["lidar"]["rows"], cfg["sensors"]["lidar"]["columns"]) == (128, 1812)
     assert (cfg["sensors"]["camera"]["width"], cfg["sensors"]["camera"]["height"]) == (4096, 1536)
     assert cfg["sensors"]["frame_rate_hz"] == 10
+    # its label angles are the paper's one-pixel dilation and two-pixel minimum on that sensor
+    lidar = cfg["sensors"]["lidar"]
+    col_deg, row_deg = 360.0 / lidar["columns"], (lidar["fov_up_deg"] - lidar["fov_down_deg"]) / lidar["rows"]
+    assert cfg["labels"]["dilate_deg"] == pytest.approx(col_deg, abs=1e-4)
+    assert cfg["labels"]["min_area_deg2"] == pytest.approx(2 * col_deg * row_deg, abs=5e-3)
 
 
 @pytest.mark.parametrize(
