@@ -1,13 +1,18 @@
 """Synthetic evidence with known answers for the mapping tests: analytic renderings of a
-cylinder or a plate into pinhole cameras (masks, outline rays) and noisy surface points."""
+cylinder or a plate into pinhole cameras (masks, outline rays) and noisy surface points; a
+drive stand-in with a wall that hides a pole from some of its frames."""
 
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
 from xdmap.detect import masks
+from xdmap.drive.format import DriveMeta, Scan
+from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
 from xdmap.mapping.fit import Evidence, plate_sdf
+from xdmap.motion import PoseTrack
 from xdmap.sim.drive import camera_rotation
 
 CAMERA = PinholeCamera.from_hfov(960, 360, 100.0)
@@ -99,3 +104,46 @@ def plate_evidence(shape="triangle", centre=(15.0, 4.0, 2.6), yaw=np.pi, w=0.8, 
     pts = centre + uv[:, :1] * across + uv[:, 1:] * [0, 0, 1] + rng.normal(0, noise, (len(uv), 1)) * normal
     hit = lambda o, d: _plate_hit(o, d, centre, yaw, w, h, shape)  # noqa: E731
     return evidence_from_views(hit, views, pts)
+
+
+class WallDrive:
+    """A drive stand-in (the frames, rig, scans and trigger times that Visibility reads): a car
+    driving along y = 0 towards a pole whose centre is at POLE_CENTRE, and a wall (y = 3,
+    x 23-29 m, 0-4 m high, a parked truck) that hides the pole from the camera in the frames
+    from camera x ~ 13.2 m on (frames 7-11) and not before (frames 0-6). Each scan holds the
+    wall's face and a building at y = 12 behind the pole where the wall does not hide it from
+    the LiDAR."""
+
+    POLE_CENTRE = np.array([30.0, 5.0, 2.5])
+
+    def __init__(self, n_frames: int = 12):
+        T_vehicle_camera = np.eye(4)
+        T_vehicle_camera[:3, :3], T_vehicle_camera[:3, 3] = R_VC, [1.7, 0.0, 1.5]
+        T_vehicle_lidar = np.eye(4)
+        T_vehicle_lidar[:3, 3] = [1.0, 0.0, 1.9]
+        self.meta = DriveMeta("wall", "test", 10.0, T_vehicle_lidar, T_vehicle_camera, CAMERA, None, True)
+        self.frames = pd.DataFrame({"frame": np.arange(n_frames), "t": 0.1 * np.arange(n_frames)})
+        T = np.repeat(np.eye(4)[None], n_frames, axis=0)
+        T[:, 0, 3] = 2.0 * np.arange(n_frames) - 0.9  # camera x = 2 k + 0.8
+        self.track = PoseTrack(self.frames["t"].to_numpy(), T, margin_s=0.1)
+
+    def trigger_time(self, frame: int) -> float:
+        return float(self.frames["t"].iat[frame])
+
+    def camera_centre(self, frame: int) -> np.ndarray:
+        return (self.track.at(np.array([self.trigger_time(frame)]))[0] @ self.meta.T_vehicle_camera)[:3, 3]
+
+    def scan(self, frame: int) -> Scan:
+        T_world_lidar = self.track.at(np.array([self.trigger_time(frame)]))[0] @ self.meta.T_vehicle_lidar
+        x, z = np.meshgrid(np.arange(23.0, 29.0, 0.05), np.arange(0.0, 4.0, 0.05))
+        wall = np.c_[x.ravel(), np.full(x.size, 3.0), z.ravel()]
+        x, z = np.meshgrid(np.arange(0.0, 60.0, 0.1), np.arange(0.0, 10.0, 0.1))
+        building = np.c_[x.ravel(), np.full(x.size, 12.0), z.ravel()]
+        lidar = T_world_lidar[:3, 3]
+        s = (3.0 - lidar[1]) / (building[:, 1] - lidar[1])  # where the line of sight crosses the wall's plane
+        at = lidar + s[:, None] * (building - lidar)
+        hidden = (at[:, 0] >= 23.0) & (at[:, 0] <= 29.0) & (at[:, 2] <= 4.0)
+        xyz = se3.apply(se3.inverse(T_world_lidar), np.vstack([wall, building[~hidden]]))
+        n = len(xyz)
+        return Scan(xyz.astype(np.float32), np.zeros(n, np.float32), np.full(n, self.trigger_time(frame)),
+                    np.zeros(n, np.uint16), np.zeros(n, np.uint16))

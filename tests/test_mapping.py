@@ -12,16 +12,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.mapping_scenes import CAMERA, camera_pose, cylinder_evidence, plate_evidence
+from tests.mapping_scenes import CAMERA, WallDrive, camera_pose, cylinder_evidence, plate_evidence
 from xdmap import artifacts, labels
 from xdmap.detect import masks
 from xdmap.drive import RawDrive
 from xdmap.mapping.associate import AssociationParams, associate
-from xdmap.mapping.build import MapParams, build_map
+from xdmap.mapping.build import MapParams, Visibility, build_map, detection_rates
 from xdmap.mapping.export import save_ply
 from xdmap.mapping.facing import FacingParams, column_points, front_vote
-from xdmap.mapping.fit import Evidence, FitParams, fit_cylinder, fit_sign, plate_sdf
-from xdmap.mapping.observations import GateParams, Observation, depth_gate
+from xdmap.mapping.fit import Evidence, Fit, FitParams, fit_cylinder, fit_sign, plate_sdf, ray_cylinder_sdf
+from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map
 
@@ -53,9 +53,42 @@ def test_cylinder_fit_recovers_a_known_pole():
     p = fit.params
     assert np.hypot(p["x"] - 12.0, p["y"] - 4.0) < 0.01
     assert p["radius"] == pytest.approx(0.1, abs=0.005)
-    # the ends: the outline model treats a cap edge as the end point of the axis (good to ~r/2)
-    assert p["z_top"] == pytest.approx(5.0, abs=0.1) and p["z"] == pytest.approx(0.12, abs=0.1)
+    assert p["z_top"] == pytest.approx(5.0, abs=0.02) and p["z"] == pytest.approx(0.12, abs=0.02)
     assert fit.rms_rays_px < 1.0 and fit.sigma["radius"] < 0.01
+
+
+def test_ray_cylinder_sdf_is_zero_on_grazing_rays_and_signed_elsewhere():
+    """Rays from x = -10 along +x past an upright cylinder (r 0.2, foot 0 at the origin, top 1):
+    grazing the side, grazing the top rim from above at a slant, missing by 0.1 m, through it."""
+    p0, p1, r = np.zeros(3), np.array([0.0, 0.0, 1.0]), 0.2
+    rim = np.array([0.2, 0.0, 1.0])  # seen from above at (-10, 0, 3), the far top rim is the outline
+    slant = (rim - [-10.0, 0.0, 3.0]) / np.linalg.norm(rim - [-10.0, 0.0, 3.0])
+    origins = np.array([[-10.0, 0.2, 0.5], [-10.0, 0.0, 3.0], [-10.0, 0.3, 0.5], [-10.0, 0.0, 0.5]])
+    rays = np.array([[1.0, 0.0, 0.0], slant, [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    sdf, t = ray_cylinder_sdf(origins, rays, p0, p1, r)
+    assert sdf[:3] == pytest.approx([0.0, 0.0, 0.1], abs=1e-5) and sdf[3] == pytest.approx(-0.2, abs=1e-5)
+    assert t[0] == pytest.approx(10.0, abs=1e-3) and t[1] == pytest.approx(np.linalg.norm(rim - origins[1]), abs=1e-3)
+
+
+def test_cylinder_fit_places_a_traffic_light_s_ends_at_its_silhouette_rim():
+    """A traffic light (r 0.18, 0.9 m tall, foot at 4.6 m) seen by cameras at 1.5 m from 12
+    positions along the road: the outline rays that graze the rims of its caps give the foot and
+    the top, with its LiDAR points and without them."""
+    ev, _ = cylinder_evidence(r=0.18, z0=4.6, z1=5.5)
+    for evidence in (ev, Evidence(ev.points[:0], ev.origins, ev.rays, ev.pixel_rad)):
+        p = fit_cylinder(evidence, FitParams()).params
+        assert p["z"] == pytest.approx(4.6, abs=0.02) and p["z_top"] == pytest.approx(5.5, abs=0.02)
+        assert p["radius"] == pytest.approx(0.18, abs=0.01)
+
+
+def test_a_top_above_the_image_does_not_pull_the_cylinder_down():
+    """Near views cut a 9 m pole off at the image's top edge: those edges are not outline rays,
+    and the side rays below them only ask for a cylinder at least that tall; the far views that
+    show the top place it."""
+    ev, mask_list = cylinder_evidence(r=0.1, z1=9.0)
+    assert any(m[0].any() for m in mask_list)  # some views cut the pole at the image border
+    p = fit_cylinder(ev, FitParams()).params
+    assert p["z_top"] == pytest.approx(9.0, abs=0.02)
 
 
 def test_cylinder_fit_survives_parallax_contamination_and_a_partial_view():
@@ -81,6 +114,87 @@ def test_sign_fit_recovers_shape_size_and_facing(shape, w, h):
     assert p["width"] == pytest.approx(w, abs=0.03) and p["height"] == pytest.approx(h, abs=0.03)
     facing_error = (p["yaw"] - (np.pi + 0.1) + np.pi / 2) % np.pi - np.pi / 2  # the plane, mod pi
     assert abs(np.degrees(facing_error)) < 1.0
+
+
+@pytest.mark.parametrize("shape, w, h", [("rectangle", 0.9, 0.6), ("circle", 0.7, 0.7), ("triangle", 1.0, 0.87)])
+def test_a_ray_only_plate_fit_recovers_each_shape(shape, w, h):
+    """No LiDAR points: the outline rays of 10 views place, size and shape the plate."""
+    ev, _ = plate_evidence(shape, w=w, h=h, yaw=np.pi + 0.1, seed=2)
+    fit, costs = fit_sign(Evidence(ev.points[:0], ev.origins, ev.rays, ev.pixel_rad), FitParams())
+    assert fit.shape == shape and min(costs, key=costs.get) == shape
+    p = fit.params
+    assert np.linalg.norm([p["x"] - 15.0, p["y"] - 4.0, p["z"] - 2.6]) < 0.03
+    assert p["width"] == pytest.approx(w, abs=0.03) and p["height"] == pytest.approx(h, abs=0.03)
+    facing_error = (p["yaw"] - (np.pi + 0.1) + np.pi / 2) % np.pi - np.pi / 2
+    assert abs(np.degrees(facing_error)) < 3.0
+    assert all(np.isfinite(v) and v < 0.02 for k, v in fit.sigma.items() if k != "yaw")
+
+
+def test_a_ray_only_pole_fit_recovers_the_pole_and_states_its_uncertainty():
+    """A thin pole (r 0.05, 0.12-4 m) with no LiDAR points, seen by 12 views along the road."""
+    ev, _ = cylinder_evidence(r=0.05, z0=0.12, z1=4.0)
+    fit = fit_cylinder(Evidence(ev.points[:0], ev.origins, ev.rays, ev.pixel_rad), FitParams())
+    p = fit.params
+    assert np.hypot(p["x"] - 12.0, p["y"] - 4.0) < 0.03 and p["radius"] == pytest.approx(0.05, abs=0.01)
+    assert p["z"] == pytest.approx(0.12, abs=0.03) and p["z_top"] == pytest.approx(4.0, abs=0.03)
+    sigma = fit.sigma
+    assert all(np.isfinite(sigma[k]) and 0 < sigma[k] < 0.05 for k in ("x", "y", "z", "radius", "z_top"))
+
+
+def test_ray_only_elements_are_mapped_when_determined_and_rejected_with_a_reason_when_not():
+    """Through build_map's element step: a point-less pole seen with parallax is fitted; seen
+    from one spot (all views from the same line of sight) it is rejected as not determined."""
+    from xdmap.mapping.build import _fit_element
+
+    ev, _ = cylinder_evidence(r=0.05, z0=0.12, z1=4.0)
+    views = np.unique(ev.origins, axis=0)
+    members = [Observation(k, k, labels.POLE, np.zeros((0, 3)), o, np.zeros((0, 3)), np.array([1.0, 0, 0]), 1 / 403, 0)
+               for k, o in enumerate(views)]
+    ev = Evidence(ev.points[:0], ev.origins, ev.rays, ev.pixel_rad)
+    fit, _, reason = _fit_element(members, ev, MapParams())
+    assert reason == "" and fit.shape == "cylinder"
+    one = np.all(ev.origins == views[0], axis=1)
+    still = Evidence(ev.points, np.repeat(views[[0]], 2 * one.sum(), axis=0), np.tile(ev.rays[one], (2, 1)),
+                     np.tile(ev.pixel_rad[one], 2))
+    fit, _, reason = _fit_element(members[:2], still, MapParams())
+    assert fit is None and reason.startswith("ray-only (0 points): views 0.0 deg apart")
+
+
+def _pole_fit(centre: np.ndarray) -> Fit:
+    params = {"x": centre[0], "y": centre[1], "z": centre[2] - 2.0, "radius": 0.1, "z_top": centre[2] + 2.0,
+              "tilt_x": 0.0, "tilt_y": 0.0}
+    return Fit("cylinder", params, {k: 0.01 for k in params}, 0.01, 0.5, 1.0, True)
+
+
+def test_an_element_behind_a_wall_is_not_missed_where_the_wall_hides_it():
+    """A pole detected from frames 0-6 and hidden by a wall in frames 7-11: the scans say the
+    wall is in the way, so those frames are no chance to see it."""
+    drive = WallDrive()
+    visibility = Visibility(drive, drive.track)
+    centre = WallDrive.POLE_CENTRE
+    occluded = np.concatenate([visibility.occluded(f, centre[None], np.array([0.1])) for f in range(12)])
+    assert not occluded[:7].any() and occluded[7:].all()
+    members = [Observation(f, f, labels.POLE, np.zeros((0, 3)), drive.camera_centre(f), np.zeros((0, 3)),
+                           np.array([1.0, 0, 0]), 1 / 403, 0) for f in range(7)]
+    reach = np.percentile([np.linalg.norm(centre - o.origin) for o in members], 75)
+    assert np.flatnonzero(visibility.seen_from(centre, reach)).tolist() == list(range(2, 12))  # in view and range
+    # of those 10 frames, 7-11 are hidden: 5 chances (frames 2-6), all taken
+    assert detection_rates([_pole_fit(centre)], [members], visibility) == [(7, 5)]
+    # detected in frames 0-2 only (in range from frame 1 on): the clear frames 3-6 are misses
+    assert detection_rates([_pole_fit(centre)], [members[:3]], visibility) == [(3, 6)]
+
+
+def test_outline_points_next_to_another_mask_are_not_silhouette():
+    """A plate with a post in front of it (another detection) cutting a strip out of its mask:
+    the edges along the post are the post's silhouette, not the plate's."""
+    plate = np.zeros((40, 60), bool)
+    plate[10:30, 10:50] = True
+    post = np.zeros_like(plate)
+    post[5:40, 28:32] = True
+    plate &= ~post
+    edges = silhouette_edges(plate, post, 2)
+    assert len(edges) and not ((edges[:, 0] > 25.5) & (edges[:, 0] < 33.5)).any()  # post cols 28-31, +- 2 px
+    assert len(silhouette_edges(plate, np.zeros_like(plate), 2)) == len(masks.edge_points(plate))
 
 
 @settings(max_examples=30, deadline=None)

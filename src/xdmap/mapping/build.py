@@ -3,6 +3,10 @@
     observations = per detection: gated LiDAR points and outline rays, world frame
     elements      = association of detections across frames (class-consistent, min count)
     fits          = one cylinder or shaped plate per element, least squares over points + rays
+                    (rays alone for an element with fewer than min_points points, when views with
+                    parallax determine it)
+    detection rate = frames with a detection over frames that could see the element (in view,
+                    in range, not occluded in the frame's LiDAR scan); look-alikes are rejected
     signs         = facing from their post, mapped or seen in the scans (xdmap.mapping.facing)
     table         = map.parquet rows (artifacts.MAP); rejected candidates with their reason
                     (artifacts.REJECTED)
@@ -19,13 +23,22 @@ import pandas as pd
 
 from xdmap import artifacts, labels
 from xdmap.drive import RawDrive
+from xdmap.geometry import se3
 from xdmap.mapping.associate import CYLINDER_CLASSES, AssociationParams, associate
 from xdmap.mapping.facing import FacingParams, orient_signs
-from xdmap.mapping.fit import Evidence, Fit, FitParams, fit_cylinder, fit_sign
+from xdmap.mapping.fit import Evidence, Fit, FitParams, baseline_deg, fit_cylinder, fit_sign
 from xdmap.mapping.observations import GateParams, Observation, observations
-from xdmap.motion import PoseTrack
+from xdmap.motion import PoseTrack, scan_at_reference
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class VisibilityParams:
+    window_deg: float = 1.0
+    margin_m: float = 1.0
+    min_share: float = 0.7
+
 
 @dataclass(frozen=True)
 class MapParams:
@@ -33,8 +46,11 @@ class MapParams:
     association: AssociationParams = AssociationParams()
     fit: FitParams = FitParams()
     min_points: int = 5
+    min_ray_baseline_deg: float = 3.0
+    max_ray_sigma_m: float = 0.03
     min_views: int = 2
     min_detection_rate: float = 0.2
+    visibility: VisibilityParams = VisibilityParams()
     facing: FacingParams = FacingParams()
 
     @staticmethod
@@ -43,7 +59,8 @@ class MapParams:
             return cls(**{f.name: section[key][f.name] for f in fields(cls)})
 
         return MapParams(part(GateParams, "gate"), part(AssociationParams, "association"), part(FitParams, "fit"),
-                         section["min_points"], section["min_views"], section["min_detection_rate"],
+                         section["min_points"], section["min_ray_baseline_deg"], section["max_ray_sigma_m"],
+                         section["min_views"], section["min_detection_rate"], part(VisibilityParams, "visibility"),
                          part(FacingParams, "facing"))
 
 
@@ -73,20 +90,44 @@ def _row(element: int, label: int, fit: Fit, obs: list[Observation], ev: Evidenc
 
 
 class Visibility:
-    """Which frames' cameras see a point: in front, inside the image, within a distance."""
+    """Which frames' cameras could see a point: in front, inside the image, within a distance,
+    and not occluded by what the frame's LiDAR scan measured between the camera and it."""
 
-    def __init__(self, drive: RawDrive, track: PoseTrack):
+    def __init__(self, drive: RawDrive, track: PoseTrack, params: VisibilityParams = VisibilityParams()):
         T = track.at(drive.frames["t"].to_numpy(np.float64)) @ drive.meta.T_vehicle_camera
         self.frames = drive.frames["frame"].to_numpy()
         self.centres, self.R = T[:, :3, 3], T[:, :3, :3]
         self.camera = drive.meta.camera
+        self.drive, self.track, self.params = drive, track, params
 
     def seen_from(self, point: np.ndarray, max_distance: float) -> np.ndarray:
-        """[F] bool over the drive's frames."""
+        """[F] bool over the drive's frames: in view and within max_distance (m)."""
         rel = point - self.centres
         p_cam = np.einsum("fji,fj->fi", self.R, rel)  # R^T (p - C)
         uv, front = self.camera.project(p_cam)
         return front & self.camera.in_image(uv) & (np.linalg.norm(rel, axis=1) <= max_distance)
+
+    def occluded(self, frame: int, centres: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+        """[K] bool: the line of sight from the frame's camera to each point (centres [K,3], world,
+        m) is blocked. The frame's deskewed scan is projected into its camera; among its points
+        within window_deg of a centre's pixel, at least min_share lie nearer than the centre by
+        more than margin_m plus the element's size (sizes [K]: radius or half-width, m). A window
+        without points (above the LiDAR's view, the sky) is not occluded."""
+        meta, p = self.drive.meta, self.params
+        T_world_camera = self.track.at(np.array([self.drive.trigger_time(frame)]))[0] @ meta.T_vehicle_camera
+        scan = se3.apply(meta.T_camera_lidar, scan_at_reference(self.drive, frame, self.track))
+        uv, front = self.camera.project(scan)
+        scan, uv, depth = scan[front], uv[front], np.linalg.norm(scan[front], axis=1)
+        c_cam = se3.apply(se3.inverse(T_world_camera), centres)
+        c_uv, _ = self.camera.project(c_cam)
+        half_px = np.tan(np.radians(p.window_deg)) * float(self.camera.K[0, 0])
+        out = np.zeros(len(centres), bool)
+        for k in range(len(centres)):
+            window = np.all(np.abs(uv - c_uv[k]) <= half_px, axis=1)
+            if window.any():
+                nearer = depth[window] < np.linalg.norm(c_cam[k]) - sizes[k] - p.margin_m
+                out[k] = nearer.mean() >= p.min_share
+        return out
 
 
 def element_centre(fit: Fit) -> np.ndarray:
@@ -97,15 +138,33 @@ def element_centre(fit: Fit) -> np.ndarray:
     return np.array([p["x"], p["y"], p["z"]])
 
 
-def detection_rate(fit: Fit, members: list[Observation], visibility: Visibility) -> tuple[int, int]:
-    """(frames with a detection of the element, frames whose camera sees it no farther than the
-    75th percentile of its detection distances): a real object is detected in most of the frames
-    that see it, a look-alike only now and then."""
-    centre = element_centre(fit)
-    reach = float(np.percentile([np.linalg.norm(centre - o.origin) for o in members], 75))
-    seen = visibility.seen_from(centre, reach)
-    frames = {o.frame for o in members}
-    return len(frames), max(int(seen.sum()), len(frames & set(visibility.frames[seen].tolist())))
+def element_size(fit: Fit) -> float:
+    """Radius of a cylinder, half the width of a plate (m)."""
+    return fit.params["radius"] if fit.shape == "cylinder" else fit.params["width"] / 2
+
+
+def detection_rates(fits: list[Fit], members: list[list[Observation]], visibility: Visibility) -> list[tuple[int, int]]:
+    """Per element, (frames with a detection, frames whose camera could see it no farther than
+    the 75th percentile of its detection distances): a real object is detected in most of the
+    frames that could see it, a look-alike only now and then. A frame with a detection could;
+    the others are tested for occlusion, each frame's scan loaded once for all its elements."""
+    centres = np.array([element_centre(f) for f in fits]).reshape(-1, 3)
+    sizes = np.array([element_size(f) for f in fits])
+    seen, tests = [], {}
+    for k, obs in enumerate(members):
+        reach = float(np.percentile([np.linalg.norm(centres[k] - o.origin) for o in obs], 75))
+        seen.append(visibility.seen_from(centres[k], reach))
+        detected = {o.frame for o in obs}
+        for frame in visibility.frames[seen[k]].tolist():
+            if frame not in detected:
+                tests.setdefault(int(frame), []).append(k)
+    blocked = np.zeros(len(fits), np.int64)
+    for frame in sorted(tests):
+        ks = np.array(tests[frame])
+        np.add.at(blocked, ks[visibility.occluded(frame, centres[ks], sizes[ks])], 1)
+    log.info("detection rate: %d of %d frames that see an element without detecting it are occluded (%d scans)",
+             blocked.sum(), sum(len(ks) for ks in tests.values()), len(tests))
+    return [(len({o.frame for o in obs}), int(s.sum()) - int(b)) for obs, s, b in zip(members, seen, blocked)]
 
 
 def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
@@ -120,37 +179,26 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     groups, too_few = associate(obs, params.association)
     rejected = [_reject(k, [obs[i] for i in g], f"fewer than {params.association.min_observations} detections")
                 for k, g in enumerate(too_few)]
-    rows, cameras = [], {}
-    fit_time = 0.0
-    visibility = Visibility(drive, track)
-    for group in groups:
+    fitted, fit_time = [], 0.0
+    for k, group in enumerate(groups):
         members = [obs[i] for i in group]
-        label = members[0].label
         ev = evidence(members)
-        views = len({o.frame for o in members})
-        candidate = len(rejected) + len(rows)
-        if len(ev.points) < params.min_points:
-            rejected.append(_reject(candidate, members, f"fewer than {params.min_points} points ({len(ev.points)})"))
-            continue
-        if views < params.min_views:
-            rejected.append(_reject(candidate, members, f"fewer than {params.min_views} views ({views})"))
-            continue
         t0 = time.perf_counter()
-        if label in CYLINDER_CLASSES:
-            fit, costs = fit_cylinder(ev, params.fit), {}
-        else:
-            fit, costs = fit_sign(ev, params.fit)
+        fit, costs, reason = _fit_element(members, ev, params)
         fit_time += time.perf_counter() - t0
-        if not fit.success:
-            rejected.append(_reject(candidate, members, "the fit did not converge"))
-            continue
-        detected, visible = detection_rate(fit, members, visibility)
+        if reason:
+            rejected.append(_reject(len(too_few) + k, members, reason))
+        else:
+            fitted.append((len(too_few) + k, members, ev, fit, costs))
+    rates = detection_rates([f[3] for f in fitted], [f[1] for f in fitted], Visibility(drive, track, params.visibility))
+    rows, cameras = [], {}
+    for (candidate, members, ev, fit, costs), (detected, visible) in zip(fitted, rates):
         if detected < params.min_detection_rate * visible:
-            rejected.append(_reject(candidate, members, f"detected in {detected} of {visible} frames that see it "
+            rejected.append(_reject(candidate, members, f"detected in {detected} of {visible} frames that could see it "
                                                         f"(rate < {params.min_detection_rate})"))
             continue
         element = len(rows) + 1
-        rows.append(_row(element, label, fit, members, ev, costs))
+        rows.append(_row(element, members[0].label, fit, members, ev, costs))
         cameras[element] = np.mean([o.origin[:2] for o in members], axis=0)
     table = orient_signs(_table(rows), cameras, drive, track, params.facing)
     counts = {labels.class_name(c): int((table["class"] == c).sum()) for c in labels.OBJECT_CLASSES}
@@ -158,7 +206,30 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     log.info("%s: %d elements %s from %d detections in %.1f s (fitting %.1f s, %.1f ms per element); "
              "%d candidates rejected: %s", seq, len(table), counts, len(detections), time.perf_counter() - start,
              fit_time, 1e3 * fit_time / max(len(rows), 1), len(rejected), reasons)
-    return table, _rejected(rejected)
+    return table, _rejected(sorted(rejected, key=lambda r: r["candidate"]))
+
+
+def _fit_element(members: list[Observation], ev: Evidence, params: MapParams) -> tuple[Fit | None, dict, str]:
+    """(fit, shape costs, "") of one element, or (None, {}, the reason it is rejected). Fewer than
+    min_points points: from the outline rays, when views with parallax see it and the fit's
+    sigma of x and y says they determine it."""
+    views = len({o.frame for o in members})
+    if views < params.min_views:
+        return None, {}, f"fewer than {params.min_views} views ({views})"
+    ray_only = len(ev.points) < params.min_points
+    if ray_only and (parallax := baseline_deg(ev)) < params.min_ray_baseline_deg:
+        return None, {}, (f"ray-only ({len(ev.points)} points): views {parallax:.1f} deg apart "
+                          f"(< {params.min_ray_baseline_deg})")
+    if members[0].label in CYLINDER_CLASSES:
+        fit, costs = fit_cylinder(ev, params.fit), {}
+    else:
+        fit, costs = fit_sign(ev, params.fit)
+    if not fit.success:
+        return None, {}, "the fit did not converge"
+    sigma = max(fit.sigma["x"], fit.sigma["y"])
+    if ray_only and not sigma <= params.max_ray_sigma_m:
+        return None, {}, f"ray-only fit not determined (sigma of x or y {sigma:.2f} m > {params.max_ray_sigma_m})"
+    return fit, costs, ""
 
 
 def _reject(candidate: int, members: list[Observation], reason: str) -> dict:

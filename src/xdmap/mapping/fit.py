@@ -9,15 +9,19 @@ soft-L1 loss) over two residual families at once, each in units of its own noise
 Cylinder (poles, traffic lights): axis foot (x, y, z), radius, top z, and an optional small
 tilt (tx, ty) in m per m of height, with a weak prior towards upright. Point residual: radial
 distance to the axis minus the radius (and how far a point lies beyond either end). Ray
-residual: distance from the ray to the axis segment minus the radius (an outline ray grazes
-the cylinder); at the caps this treats the rim as the axis end point, good to about r / 2 for
-the height, which the tests bound.
+residual: the least signed distance of the solid cylinder along the ray (an outline ray grazes
+the silhouette, the side or a cap's rim: 0), so the ends come from the rim where an image shows
+them. Outline points on the image border are not rays (xdmap.detect.masks.edge_points), and a ray
+through the side only asks the cylinder to reach its height: a top above the image pulls no end
+down. With fewer than 3 points the rays alone fit the cylinder, and the Jacobian's sigmas say
+how well their views determine it.
 
 Upright shaped plate (signs): centre, facing yaw, width, height; rectangle, circle (height =
 width) or triangle (apex up). Point residuals: distance to the plane, and how far outside the
 shape the point lies in the plane. Ray residual: the signed distance, in the plane, from the
 ray's intersection to the shape's boundary. Each shape is fitted; the one whose residuals
-cost least explains the contours best.
+cost least explains the contours best. With fewer than 3 points the plate starts where the
+views' lines of sight cross, and the rays alone place, size and shape it.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from xdmap.geometry.primitives import PLATE_SHAPES, plate_outline
+from xdmap.geometry.primitives import PLATE_SHAPES, plate_sdf
 
 
 @dataclass(frozen=True)
@@ -77,8 +81,8 @@ class Fit:
     success: bool
 
 
-def _solve(fun, x0, lower, upper, params: FitParams):
-    return least_squares(fun, x0, bounds=(lower, upper), loss="soft_l1", f_scale=params.loss_scale,
+def _solve(fun, x0, lower, upper, params: FitParams, jac="2-point"):
+    return least_squares(fun, x0, jac=jac, bounds=(lower, upper), loss="soft_l1", f_scale=params.loss_scale,
                          x_scale="jac", max_nfev=200)
 
 
@@ -120,6 +124,9 @@ def ray_segment_distance(origins: np.ndarray, rays: np.ndarray, p0: np.ndarray, 
 
 
 CYLINDER_NAMES = ["x", "y", "z", "radius", "z_top", "tilt_x", "tilt_y"]
+GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+SEARCH_ITERATIONS = 40  # golden-section steps: the bracket shrinks to 0.618^40 = 4e-9 of its width
+JACOBIAN_STEP = 1e-5  # forward-difference step of the cylinder's parameters (m, or m per m), far above the search's tolerance
 
 
 def _cylinder_axis(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -127,8 +134,64 @@ def _cylinder_axis(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array([x, y, z0]), np.array([x + tx * (z1 - z0), y + ty * (z1 - z0), z1])
 
 
+def solid_cylinder_sdf(along: np.ndarray, radial: np.ndarray, r: float, length: float) -> np.ndarray:
+    """Signed distance (m, < 0 inside) of points ``along`` m up the axis from the foot and
+    ``radial`` m from the axis line to the solid cylinder of radius r and that length."""
+    side, cap = radial - r, np.abs(along - length / 2) - length / 2
+    return np.minimum(np.maximum(side, cap), 0.0) + np.hypot(np.maximum(side, 0.0), np.maximum(cap, 0.0))
+
+
+def _golden_min(f, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(min, argmin) [K] of a function f(t [K]) -> [K] that is convex on each [lo, hi]."""
+    c, d = hi - GOLDEN * (hi - lo), lo + GOLDEN * (hi - lo)
+    fc, fd = f(c), f(d)
+    for _ in range(SEARCH_ITERATIONS):
+        left = fc <= fd  # the minimum lies in [lo, d], where c becomes the upper probe; else in [c, hi]
+        lo, hi = np.where(left, lo, c), np.where(left, d, hi)
+        x = np.where(left, hi - GOLDEN * (hi - lo), lo + GOLDEN * (hi - lo))
+        fx = f(x)
+        c, d, fc, fd = np.where(left, x, d), np.where(left, c, x), np.where(left, fx, fd), np.where(left, fc, fx)
+    best = fc <= fd
+    return np.where(best, fc, fd), np.where(best, c, d)
+
+
+def ray_cylinder_sdf(origins: np.ndarray, rays: np.ndarray, p0: np.ndarray, p1: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """(min over t >= 0 of the solid cylinder's signed distance along each ray (origin, unit
+    direction) [M] in m: 0 where the ray grazes the cylinder, side or cap rim, > 0 where it misses,
+    < 0 where it passes through; the range t [M] of that minimum, m).
+
+    The signed distance is at least the radial one (radial - r), so where the ray's closest
+    approach to the axis line (range t_r >= 0) lies between the caps, no farther beyond them than
+    inside the side, that is the minimum. Elsewhere (near a cap) a golden-section search finds it:
+    the signed distance of a convex solid is convex along a line. Its bracket: the ray's closest
+    approach to the axis segment (range t_c, at distance D) +- (L + r + 2 D); farther along, the
+    distance exceeds D, its value at t_c."""
+    length = np.linalg.norm(p1 - p0)
+    axis = (p1 - p0) / length
+    w = origins - p0
+    a0, a1 = w @ axis, rays @ axis  # along the axis at range t: a0 + a1 t
+    wp, dp = w - a0[:, None] * axis, rays - a1[:, None] * axis  # radial offset at range t: wp + t dp
+    c0, c1, c2 = (np.einsum("ij,ij->i", *pair) for pair in ((wp, wp), (wp, dp), (dp, dp)))
+    t_r = -c1 / np.maximum(c2, 1e-12)
+    side = np.sqrt(np.maximum(c0 + c1 * t_r, 0.0)) - r
+    cap = np.abs(a0 + a1 * t_r - length / 2) - length / 2
+    sdf, t = side, t_r
+    near_cap = np.flatnonzero((c2 < 1e-9) | (t_r < 0) | (cap > np.minimum(side, 0.0)))
+    if len(near_cap):
+        a0, a1, c0, c1, c2 = (v[near_cap] for v in (a0, a1, c0, c1, c2))
+        dist, t_c = ray_segment_distance(origins[near_cap], rays[near_cap], p0, p1)
+        half = length + r + 2 * dist
+        sdf, t = sdf.copy(), t.copy()
+        sdf[near_cap], t[near_cap] = _golden_min(
+            lambda s: solid_cylinder_sdf(a0 + a1 * s, np.sqrt(np.maximum(c0 + s * (2 * c1 + c2 * s), 0.0)), r, length),
+            np.maximum(t_c - half, 0.0), t_c + half)
+    return sdf, t
+
+
 def cylinder_residuals(theta: np.ndarray, ev: Evidence, params: FitParams) -> tuple[np.ndarray, np.ndarray]:
-    """(point residuals in m, ray residuals in m-per-sigma-scaled units) of a cylinder."""
+    """(point residuals [2N] in m: radial distance to the surface, then distance beyond an end;
+    ray residuals [M] in sigmas: the solid cylinder's least signed distance along each outline ray
+    (0 where it grazes the silhouette) over pixel_sigma pixels at the range of that minimum)."""
     p0, p1 = _cylinder_axis(theta)
     r = theta[3]
     axis = (p1 - p0) / np.linalg.norm(p1 - p0)
@@ -137,14 +200,15 @@ def cylinder_residuals(theta: np.ndarray, ev: Evidence, params: FitParams) -> tu
     radial = np.linalg.norm(rel - along[:, None] * axis, axis=1) - r
     length = np.linalg.norm(p1 - p0)
     beyond = np.maximum(-along, 0.0) + np.maximum(along - length, 0.0)
-    dist, rng = ray_segment_distance(ev.origins, ev.rays, p0, p1)
+    sdf, rng = ray_cylinder_sdf(ev.origins, ev.rays, p0, p1, r)
     ray_sigma = np.maximum(rng, 0.5) * ev.pixel_rad * params.pixel_sigma
-    return np.concatenate([radial, beyond]), (dist - r) / ray_sigma
+    return np.concatenate([radial, beyond]), sdf / ray_sigma
 
 
 def fit_cylinder(ev: Evidence, params: FitParams) -> Fit:
     """Fit, then drop the points and rays that the fit calls outliers (beyond trim_sigmas robust
-    sigmas: a mast's arm, a background point the gate let through) and fit again from there."""
+    sigmas: a mast's arm, a background point the gate let through) and fit again from there.
+    Fewer than 3 points: the outline rays alone (see _cylinder_init)."""
     ev = ev.thinned(params)
     theta0 = _cylinder_init(ev)
     ev = _near_axis(ev, theta0[:2], params.max_radius_m + 0.2)
@@ -152,14 +216,13 @@ def fit_cylinder(ev: Evidence, params: FitParams) -> Fit:
     pr, rr = cylinder_residuals(first.x, ev, params)
     n = len(ev.points)
     radial = np.abs(pr[:n])  # off the surface; a point beyond an end says the cylinder is longer: kept
-    keep_p = radial <= max(params.trim_sigmas * 1.4826 * np.median(radial), 2 * params.point_sigma_m)
+    keep_p = radial <= max(params.trim_sigmas * 1.4826 * np.median(radial), 2 * params.point_sigma_m) if n else np.ones(0, bool)
     keep_r = np.abs(rr) <= max(params.trim_sigmas * 1.4826 * np.median(np.abs(rr)), 2.0)
-    if keep_p.sum() >= 3:
+    if keep_p.sum() >= 3 or n < 3:
         ev = Evidence(ev.points[keep_p], ev.origins[keep_r], ev.rays[keep_r], ev.pixel_rad[keep_r])
     result = _fit_cylinder_once(ev, params, first.x)
-    pr, _ = cylinder_residuals(result.x, ev, params)
-    dist, rng = ray_segment_distance(ev.origins, ev.rays, *_cylinder_axis(result.x))
-    ray_px = (dist - result.x[3]) / (np.maximum(rng, 0.5) * ev.pixel_rad)
+    pr, rr = cylinder_residuals(result.x, ev, params)
+    ray_px = rr * params.pixel_sigma
     values = dict(zip(CYLINDER_NAMES, map(float, result.x)))
     return Fit("cylinder", values, _sigmas(result.jac, result.cost, CYLINDER_NAMES), _rms(pr[: len(ev.points)]), _rms(ray_px),
                float(result.cost), bool(result.success))
@@ -168,22 +231,59 @@ def fit_cylinder(ev: Evidence, params: FitParams) -> Fit:
 def _near_axis(ev: Evidence, xy: np.ndarray, reach: float) -> Evidence:
     """The points within ``reach`` (horizontally) of a vertical axis at xy, and the rays that pass
     within reach of it: what lies farther (a mast's arm, a wall the gate let through) cannot be
-    this cylinder's surface or silhouette."""
+    this cylinder's surface or silhouette. Evidence with points of which fewer than 3 are near
+    is kept whole (the start was off)."""
     keep_p = np.hypot(*(ev.points[:, :2] - xy).T) <= reach
     o, d = ev.origins[:, :2] - xy, ev.rays[:, :2]
     dn = np.linalg.norm(d, axis=1)
     along = np.einsum("ij,ij->i", -o, d) / np.maximum(dn, 1e-9) ** 2
     closest = o + np.clip(along, 0, None)[:, None] * d
     keep_r = np.linalg.norm(closest, axis=1) <= reach
-    if keep_p.sum() < 3:
+    if keep_p.sum() < 3 <= len(ev.points):
         return ev
     return Evidence(ev.points[keep_p], ev.origins[keep_r], ev.rays[keep_r], ev.pixel_rad[keep_r])
 
 
+def view_rays(ev: Evidence) -> tuple[np.ndarray, np.ndarray]:
+    """(camera centres [V,3], unit mean outline ray of each [V,3]): one line of sight per view
+    (the rays of one camera centre), through about the middle of what it saw."""
+    origins, view = np.unique(ev.origins, axis=0, return_inverse=True)
+    mean = np.zeros((len(origins), 3))
+    np.add.at(mean, view.ravel(), ev.rays)
+    return origins, mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)
+
+
+def triangulate(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """The point [D] nearest (least squares) to the lines (origins [V,D], unit dirs [V,D]); D = 2
+    or 3. Needs two lines that are not parallel."""
+    P = np.eye(origins.shape[1])[None] - dirs[:, :, None] * dirs[:, None, :]  # projectors off each line
+    return np.linalg.lstsq(P.sum(axis=0), np.einsum("vij,vj->i", P, origins), rcond=None)[0]
+
+
+def baseline_deg(ev: Evidence) -> float:
+    """Largest angle (deg) between the views' lines of sight (view_rays): the parallax that
+    places an element seen only by its outline; 0 with fewer than two views."""
+    _, dirs = view_rays(ev)
+    if len(dirs) < 2:
+        return 0.0
+    return float(np.degrees(np.arccos(np.clip((dirs @ dirs.T).min(), -1.0, 1.0))))
+
+
 def _cylinder_init(ev: Evidence) -> np.ndarray:
     """Axis at the median x, y of the lower half of the points (a mast arm is at the top), moved a
-    typical radius away from the cameras (only the near side is seen); ends at the points' extent."""
+    typical radius away from the cameras (only the near side is seen); ends at the points' extent.
+    Fewer than 3 points: the axis where the views' lines of sight cross (horizontally), the ends
+    at the lowest and highest outline rays where they pass it."""
     pts = ev.points
+    if len(pts) < 3:
+        origins, dirs = view_rays(ev)
+        flat = dirs[:, :2] / np.maximum(np.linalg.norm(dirs[:, :2], axis=1, keepdims=True), 1e-12)
+        centre = triangulate(origins[:, :2], flat)
+        horizontal = np.maximum(np.linalg.norm(ev.rays[:, :2], axis=1), 1e-9)
+        reach = np.einsum("ij,ij->i", centre - ev.origins[:, :2], ev.rays[:, :2]) / horizontal
+        z = ev.origins[:, 2] + reach * ev.rays[:, 2] / horizontal
+        z0, z1 = np.percentile(z, 1), np.percentile(z, 99)
+        return np.array([*centre, z0, 0.08, max(z1, z0 + 0.2), 0.0, 0.0])
     low = pts[pts[:, 2] <= np.median(pts[:, 2])]
     centre = np.median(low[:, :2], axis=0)
     away = centre - np.mean(ev.origins[:, :2], axis=0) if len(ev.origins) else np.zeros(2)
@@ -193,6 +293,9 @@ def _cylinder_init(ev: Evidence) -> np.ndarray:
 
 
 def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
+    """One robust least-squares fit from theta0, its Jacobian by forward differences of
+    JACOBIAN_STEP (the default steps scale with the world coordinates and fall below the
+    search's tolerance)."""
     tilt = 0.1 if params.fit_tilt else 1e-9
     lower = np.array([-np.inf, -np.inf, -np.inf, 0.01, -np.inf, -tilt, -tilt])
     upper = np.array([np.inf, np.inf, np.inf, params.max_radius_m, np.inf, tilt, tilt])
@@ -206,32 +309,19 @@ def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
         ends = (theta[[2, 4]] - ends0) / params.end_sigma_m
         return np.concatenate([pr / params.point_sigma_m, rr, prior, ends, [min(theta[4] - theta[2] - 0.1, 0.0) * 100]])
 
-    return _solve(fun, np.clip(theta0, lower + 1e-9, upper - 1e-9), lower, upper, params)
+    def jac(theta):
+        f0 = fun(theta)
+        J = np.empty((len(f0), len(theta)))
+        for j in range(len(theta)):
+            step = theta.copy()
+            step[j] += JACOBIAN_STEP if theta[j] + JACOBIAN_STEP <= upper[j] else -JACOBIAN_STEP
+            J[:, j] = (fun(step) - f0) / (step[j] - theta[j])
+        return J
+
+    return _solve(fun, np.clip(theta0, lower + 1e-9, upper - 1e-9), lower, upper, params, jac)
 
 
 # --------------------------------------------------------------------------- plates
-
-
-def plate_sdf(shape: str, u: np.ndarray, v: np.ndarray, w: float, h: float) -> np.ndarray:
-    """Signed distance (m, < 0 inside) of in-plane points (u across, v up, from the centre) to the
-    boundary of a rectangle w x h, a circle of diameter w, or a triangle w x h with its apex up."""
-    if shape == "rectangle":
-        qx, qy = np.abs(u) - w / 2, np.abs(v) - h / 2
-        return np.hypot(np.maximum(qx, 0), np.maximum(qy, 0)) + np.minimum(np.maximum(qx, qy), 0)
-    if shape == "circle":
-        return np.hypot(u, v) - w / 2
-    if shape == "triangle":
-        corners = plate_outline("triangle", w, h)
-        p = np.stack([u, v], axis=-1)
-        dist = np.full(len(u), np.inf)
-        inside = np.ones(len(u), bool)
-        for a, b in zip(corners, np.roll(corners, -1, axis=0)):
-            e = b - a
-            s = np.clip(((p - a) @ e) / (e @ e), 0.0, 1.0)
-            dist = np.minimum(dist, np.linalg.norm(p - (a + s[:, None] * e), axis=1))
-            inside &= (e[0] * (p[:, 1] - a[1]) - e[1] * (p[:, 0] - a[0])) >= 0  # counter-clockwise
-        return np.where(inside, -dist, dist)
-    raise ValueError(f"unknown plate shape '{shape}' (expected one of {PLATE_SHAPES})")
 
 
 PLATE_NAMES = ["x", "y", "z", "yaw", "width", "height"]
@@ -284,21 +374,41 @@ def point_plane_yaw(points: np.ndarray, params: FitParams) -> tuple[float, float
 def _plate_inits(ev: Evidence) -> list[np.ndarray]:
     """Starting points: the plane of the points (PCA of their x, y), and a plate facing the
     cameras that saw it (the points of a plate seen by a few LiDAR rings, or contaminated by its
-    post, can give a poor plane). Width and height from the points' extent."""
+    post, can give a poor plane). Width and height from the points' extent. Fewer than 3 points:
+    the plate facing the cameras where the views' lines of sight cross, sized by the outline."""
     pts = ev.points
+    if len(pts) < 3:
+        return [_ray_plate_init(ev)]
     c = np.median(pts, axis=0)
     xy = pts[:, :2] - c[:2]
     normals = [c[:2] - np.mean(ev.origins[:, :2], axis=0)]
-    if len(pts) >= 3 and np.linalg.matrix_rank(xy) == 2:
+    if np.linalg.matrix_rank(xy) == 2:
         normals.insert(0, np.linalg.svd(xy, full_matrices=False)[2][-1])
     inits = []
     for normal in normals:
         yaw = float(np.arctan2(normal[1], normal[0]))
         u = xy @ np.array([-np.sin(yaw), np.cos(yaw)])
-        w = float(np.clip(np.ptp(u) if len(u) > 1 else 0.6, 0.3, 1.5))
-        h = float(np.clip(np.ptp(pts[:, 2]) if len(pts) > 1 else 0.6, 0.3, 1.5))
+        w = float(np.clip(np.ptp(u), 0.3, 1.5))
+        h = float(np.clip(np.ptp(pts[:, 2]), 0.3, 1.5))
         inits.append(np.array([c[0], c[1], c[2], yaw, w, h]))
     return inits
+
+
+def _ray_plate_init(ev: Evidence) -> np.ndarray:
+    """A plate at the crossing of the views' lines of sight, facing their mean camera centre; its
+    width and height the median over views of the extent of the outline rays in that plane."""
+    origins, dirs = view_rays(ev)
+    c = triangulate(origins, dirs)
+    normal = c[:2] - origins[:, :2].mean(axis=0)
+    yaw = float(np.arctan2(normal[1], normal[0]))
+    n, across = np.array([np.cos(yaw), np.sin(yaw), 0.0]), np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    t = ((c - ev.origins) @ n) / np.where(np.abs(ev.rays @ n) > 1e-3, ev.rays @ n, 1e-3)
+    hit = ev.origins + t[:, None] * ev.rays - c
+    _, view = np.unique(ev.origins, axis=0, return_inverse=True)
+    view = view.ravel()
+    extent = np.array([[np.ptp(hit[view == k] @ across), np.ptp(hit[view == k, 2])] for k in range(len(origins))])
+    w, h = np.clip(np.median(extent, axis=0), 0.3, 1.5)
+    return np.array([c[0], c[1], c[2], yaw, w, h])
 
 
 def _fit_plate_once(ev: Evidence, params: FitParams, shape: str, theta0: np.ndarray,
@@ -357,9 +467,10 @@ def _trim_plate(ev: Evidence, params: FitParams, shape: str, theta: np.ndarray) 
     below the plate, an occluding edge). Points inside the plane but outside the shape stay: they
     say the shape is larger."""
     plane, _, rays = plate_residuals(shape, theta, ev, params)
-    keep_p = np.abs(plane) <= max(params.trim_sigmas * 1.4826 * np.median(np.abs(plane)), 2 * params.point_sigma_m)
+    keep_p = np.abs(plane) <= max(params.trim_sigmas * 1.4826 * np.median(np.abs(plane)), 2 * params.point_sigma_m) \
+        if len(plane) else np.ones(0, bool)
     keep_r = np.abs(rays) <= max(params.trim_sigmas * 1.4826 * np.median(np.abs(rays)), 2.0)
-    if keep_p.sum() < 3:
+    if keep_p.sum() < 3 <= len(ev.points):
         return ev
     return Evidence(ev.points[keep_p], ev.origins[keep_r], ev.rays[keep_r], ev.pixel_rad[keep_r])
 

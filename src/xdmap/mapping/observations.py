@@ -9,7 +9,10 @@ depth jumps by more than gap_m + gap_rel * depth, and the nearest cluster holdin
 min_cluster_fraction of the largest one is kept.
 
 The outline rays are the viewing rays through the mask's edge points (half a pixel outside
-each boundary pixel, edges on the image border left out), in the world frame.
+each boundary pixel), in the world frame. Left out: edges on the image border (the image cuts
+the mask there), and edges within occlusion_px of another detection's mask in the same frame:
+where two masks meet, one object hides the other (a post in front of its sign, a sign in front
+of its post's top), and that edge is the nearer object's silhouette, not the farther one's.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pandas as pd
 
@@ -34,6 +38,7 @@ class GateParams:
     gap_rel: float = 0.03
     min_cluster_fraction: float = 0.2
     max_edge_points: int = 150
+    occlusion_px: int = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +77,22 @@ def _subsample(points: np.ndarray, limit: int) -> np.ndarray:
     return points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
 
 
+def silhouette_edges(mask: np.ndarray, others: np.ndarray, occlusion_px: int) -> np.ndarray:
+    """[M,2] (col, row) edge points of ``mask`` ([H,W] bool; masks.edge_points) that are neither
+    on the image border nor within occlusion_px (pixels, chessboard distance) of ``others``
+    ([H,W] bool, the frame's other detections)."""
+    edges = masks.edge_points(mask)
+    if not others.any() or len(edges) == 0:
+        return edges
+    size = 2 * occlusion_px + 1
+    near = cv2.dilate(others.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
+    # an edge point lies between two pixels (one coordinate half-integer): test both
+    lo, hi = np.floor(edges).astype(np.int64), np.ceil(edges).astype(np.int64)
+    h, w = mask.shape
+    lo, hi = np.clip(lo, 0, [w - 1, h - 1]), np.clip(hi, 0, [w - 1, h - 1])
+    return edges[~(near[lo[:, 1], lo[:, 0]] | near[hi[:, 1], hi[:, 0]])]
+
+
 def frame_observations(drive: RawDrive, frame: int, rows: pd.DataFrame, track: PoseTrack,
                        params: GateParams) -> list[Observation]:
     """Observations of the detections ``rows`` of one frame."""
@@ -85,13 +106,14 @@ def frame_observations(drive: RawDrive, frame: int, rows: pd.DataFrame, track: P
     row = np.where(visible, np.rint(np.nan_to_num(uv[:, 1])), 0).astype(np.int64)
     world = se3.apply(T_world_camera, p_cam)
     R = T_world_camera[:3, :3]
+    frame_masks = [masks.mask_of(det) for _, det in rows.iterrows()]
+    count = np.sum(frame_masks, axis=0)
     out = []
-    for _, det in rows.iterrows():
-        mask = masks.mask_of(det)
+    for (_, det), mask in zip(rows.iterrows(), frame_masks):
         inside = visible & mask[row, col]
         idx = np.flatnonzero(inside)
         keep = depth_gate(p_cam[idx, 2], params)
-        edges = _subsample(masks.edge_points(mask), params.max_edge_points)
+        edges = _subsample(silhouette_edges(mask, count > mask, params.occlusion_px), params.max_edge_points)
         mr, mc = np.nonzero(mask)
         centre = cam.rays(np.array([[mc.mean(), mr.mean()]]))[0]
         out.append(Observation(

@@ -318,6 +318,7 @@ $defs:
           gap_rel: {type: number, minimum: 0, default: 0.03, description: Depth-proportional part of that jump.}
           min_cluster_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: The nearest cluster with at least this share of the largest one is kept.}
           max_edge_points: {type: integer, minimum: 3, default: 150, description: Outline rays kept per detection (evenly spaced).}
+          occlusion_px: {type: integer, minimum: 0, default: 2, description: "Outline points this close to another detection's mask in the frame are not rays (px): where masks meet, the nearer object hides the farther one's silhouette."}
       association:
         type: object
         additionalProperties: false
@@ -344,9 +345,20 @@ $defs:
           trim_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: The refit drops residuals beyond this many robust sigmas.}
           min_plane_points: {type: integer, minimum: 3, default: 15, description: A plate with this many points takes its facing from their plane.}
           max_radius_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "Largest cylinder radius (m); points and rays farther from the axis (a mast's arm) are not its own."}
-      min_points: {type: integer, minimum: 3, default: 5, description: Elements with fewer points are rejected (degenerate).}
+      min_points: {type: integer, minimum: 3, default: 5, description: "Elements with fewer points are fitted from their outline rays alone (ray-only), when their views determine them."}
+      min_ray_baseline_deg: {type: number, exclusiveMinimum: 0, default: 3.0, description: "A ray-only element needs two views whose lines of sight to it differ by this angle (deg, parallax)."}
+      max_ray_sigma_m: {type: number, exclusiveMinimum: 0, default: 0.03, description: "A ray-only fit whose 1-sigma of x or y exceeds this is rejected: not determined (m)."}
       min_views: {type: integer, minimum: 1, default: 2, description: Elements seen in fewer frames are rejected (degenerate).}
-      min_detection_rate: {type: number, minimum: 0, maximum: 1, default: 0.2, description: Elements detected in fewer of the frames that see them are rejected (look-alikes).}
+      min_detection_rate: {type: number, minimum: 0, maximum: 1, default: 0.2, description: Elements detected in fewer of the frames that could see them are rejected (look-alikes).}
+      visibility:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "Frames that could see an element (the detection rate's denominator): in view, within its detection range, and not occluded by the frame's LiDAR scan between the camera and the element's centre."
+        properties:
+          window_deg: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Half-width of the window around the element centre's projection whose LiDAR points test the line of sight (deg)."}
+          margin_m: {type: number, minimum: 0, default: 1.0, description: "A LiDAR point in the window that is nearer than the element's centre by more than this (plus its radius or half-width) lies between the camera and it (m)."}
+          min_share: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.7, description: "The line of sight is occluded when at least this share of the window's points lie in front (none in the window: not occluded)."}
       facing:
         type: object
         additionalProperties: false
