@@ -23,6 +23,7 @@ include: "workflow/rules/poses.smk"
 include: "workflow/rules/mapping.smk"
 include: "workflow/rules/labels.smk"
 include: "workflow/rules/models.smk"
+include: "workflow/rules/studies.smk"
 
 
 rule all:

@@ -64,3 +64,7 @@ training:
       point_mlp: [16, 32]
       compress: 8
       head_hidden: 16
+
+# The resolution study at two tiny resolutions (the run's own 16x256 is its baseline).
+studies:
+  resolution: {sequence: ci_a, lidars: ["16x256", "32x512"], train_steps: 2, scan_timing_every: 5}

@@ -38,6 +38,7 @@ properties:
   evaluation: {$ref: "#/$defs/evaluation", default: {}}
   labels: {$ref: "#/$defs/labels", default: {}}
   training: {$ref: "#/$defs/training", default: {}}
+  studies: {$ref: "#/$defs/studies", default: {}}
 
 $defs:
   range2:
@@ -558,3 +559,26 @@ $defs:
       height_pool_levels: {type: integer, minimum: 0, maximum: 6, default: 2, description: How many of the first down blocks also halve z.}
       head_hidden: {type: integer, minimum: 1, default: 64, description: Hidden width of the point-wise head.}
       sparse_backend: {enum: [auto, torch, spconv], default: auto, description: "Sparse convolution: auto (spconv where CUDA and spconv are present, else the plain-torch one that trains on CPU), torch, or spconv."}
+  studies:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "Studies that users run on purpose, each as its own target (README: Studies); `all` runs none of them."
+    properties:
+      resolution:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "LiDAR resolution study (target resolution_study): one sequence simulated, mapped, labelled and scored at each resolution, with its time per frame and the training cost each resolution adds. The camera, detections, estimated poses and split are the main run's."
+        properties:
+          sequence: {type: string, pattern: "^[a-z][a-z0-9_]*$", default: seq1, description: "The sequence driven at every resolution (one of `sequences`)."}
+          lidars:
+            type: array
+            description: "Resolutions as ROWSxCOLUMNS; each replaces sensors.lidar rows and columns, the rest of the sensor (FOV, ranges, noise) stays. The run's own (sensors.lidar) must be among them: it is the baseline of the cost multiples and of the added training time."
+            items: {type: string, pattern: "^[0-9]+x[0-9]+$"}
+            minItems: 1
+            uniqueItems: true
+            default: ["32x1024", "64x1024", "128x1812"]
+          variant: {type: string, pattern: "^xdmap_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$", default: xdmap_r50_f10_mc, description: "The XD-MAP variant rendered, scored and trained at every resolution (one of labels.variants)."}
+          train_steps: {type: integer, minimum: 2, maximum: 100, default: 10, description: "Optimiser steps timed per model and resolution on one batch's worth of the variant's training frames (CPU, training.threads); the mean of the steps after the first (one-off allocations) is reported."}
+          scan_timing_every: {type: integer, minimum: 1, default: 10, description: "Every n-th frame's LiDAR scan is simulated once more alone and timed (the simulation's time per frame also holds the camera's)."}

@@ -1,0 +1,16 @@
+"""Render the resolution study's variant's labels at one resolution, timed."""
+# `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
+
+from xdmap import artifacts, logs
+from xdmap.drive import RawDrive
+from xdmap.render.sequence import RenderParams
+from xdmap.studies.resolution import TIMING
+from xdmap.studies.resolution_run import render
+
+logs.to_file(snakemake.log[0])
+i, w = snakemake.input, snakemake.wildcards
+labels, timing = render(RawDrive.open(i.drive), w.variant, artifacts.MAP.load(i.map),
+                        artifacts.DETECTIONS.load(i.detections), artifacts.load_poses(i.poses).track,
+                        artifacts.SPLIT.load(i.split), RenderParams.from_config(snakemake.params.labels))
+artifacts.save_labels(snakemake.output.labels, labels)
+TIMING.save(snakemake.output.timing, timing, lidar=w.lidar, sequence=w.seq, step="rendering")
