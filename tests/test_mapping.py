@@ -340,3 +340,23 @@ def test_map_of_a_simulated_drive_exports_a_ply(ci_drive, ci_config, tmp_path):
     assert counts["matched"].sum() == 0 and len(errors) == 0
     save_ply(tmp_path / "empty.ply", empty)
     assert len(o3d.io.read_triangle_mesh(str(tmp_path / "empty.ply")).vertices) == 0
+
+
+def test_a_pole_detection_given_the_light_class_is_left_out_of_the_light():
+    """Six detections of a light hanging at 2.7-3.6 m agree on its height band; a detection of
+    its pole that the detector called a light (points from the ground up) falls outside it."""
+    from xdmap.mapping.build import off_height_members
+
+    rng = np.random.default_rng(3)
+
+    def obs(k, z0, z1):
+        pts = np.c_[rng.normal(10.0, 0.05, 40), rng.normal(0.0, 0.05, 40), rng.uniform(z0, z1, 40)]
+        return Observation(detection=k, frame=k, label=labels.TRAFFIC_LIGHT, points=pts, origin=np.zeros(3),
+                           edge_rays=np.zeros((0, 3)), centre_ray=np.array([1.0, 0.0, 0.0]), pixel_rad=0.001,
+                           n_candidates=40)
+
+    light = [obs(k, 2.7 + 0.05 * (k % 3), 3.6 - 0.05 * (k % 2)) for k in range(6)]
+    members = light[:3] + [obs(6, 0.12, 3.6)] + light[3:]
+    assert off_height_members(members).tolist() == [False, False, False, True, False, False, False]
+    assert not off_height_members(members[:2] + [members[3]]).any()  # three members: too few votes to judge
+    assert not off_height_members(light).any()

@@ -72,6 +72,25 @@ def evidence(obs: list[Observation]) -> Evidence:
     return Evidence(points, origins, rays, pixel)
 
 
+LIGHT_BAND_QUANTILE = 25.0  # percent: the band between the members' lower and upper quartile extents
+LIGHT_BAND_MARGIN_M = 0.1
+LIGHT_MIN_VOTES = 4  # members with points needed before any is judged
+
+
+def off_height_members(obs: list[Observation]) -> np.ndarray:
+    """[len(obs)] bool: members of a traffic light whose points' median height lies outside the
+    band that the members agree on (from the lower quartile of their lowest points to the upper
+    quartile of their highest, widened by LIGHT_BAND_MARGIN_M). A light hangs on a pole, and the
+    detector sometimes gives a detection of that pole the light's class; associated by x, y, its
+    points down to the ground would stretch the light's cylinder to the ground."""
+    with_points = [o for o in obs if len(o.points)]
+    if len(with_points) < LIGHT_MIN_VOTES:
+        return np.zeros(len(obs), bool)
+    lo = np.percentile([o.points[:, 2].min() for o in with_points], LIGHT_BAND_QUANTILE) - LIGHT_BAND_MARGIN_M
+    hi = np.percentile([o.points[:, 2].max() for o in with_points], 100 - LIGHT_BAND_QUANTILE) + LIGHT_BAND_MARGIN_M
+    return np.array([len(o.points) > 0 and not lo <= float(np.median(o.points[:, 2])) <= hi for o in obs])
+
+
 def _row(element: int, label: int, fit: Fit, obs: list[Observation], ev: Evidence, costs: dict) -> dict:
     p, s = fit.params, fit.sigma
     row = {c: np.nan for c in artifacts.MAP.names}
@@ -179,9 +198,13 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     groups, too_few = associate(obs, params.association)
     rejected = [_reject(k, [obs[i] for i in g], f"fewer than {params.association.min_observations} detections")
                 for k, g in enumerate(too_few)]
-    fitted, fit_time = [], 0.0
+    fitted, fit_time, off_height = [], 0.0, 0
     for k, group in enumerate(groups):
         members = [obs[i] for i in group]
+        if members[0].label == labels.TRAFFIC_LIGHT:
+            off = off_height_members(members)
+            off_height += int(off.sum())
+            members = [o for o, bad in zip(members, off) if not bad]
         ev = evidence(members)
         t0 = time.perf_counter()
         fit, costs, reason = _fit_element(members, ev, params)
@@ -190,6 +213,8 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
             rejected.append(_reject(len(too_few) + k, members, reason))
         else:
             fitted.append((len(too_few) + k, members, ev, fit, costs))
+    log.info("%s: %d traffic-light detections left out of their light: their points lie outside the height band "
+             "its other detections agree on (a detection of its pole given the light's class)", seq, off_height)
     rates = detection_rates([f[3] for f in fitted], [f[1] for f in fitted], Visibility(drive, track, params.visibility))
     rows, cameras = [], {}
     for (candidate, members, ev, fit, costs), (detected, visible) in zip(fitted, rates):
