@@ -88,6 +88,21 @@ def test_training_variants_must_be_rendered():
         validate_config(raw)
 
 
+def test_a_zero_rate_variant_is_a_config_error():
+    raw = _raw()
+    raw["labels"] = {"variants": ["xdmap_r50_f10_mc", "xdmap_r50_f0_mc"]}
+    with pytest.raises(ConfigError, match=r"labels.variants.1: variant 'xdmap_r50_f0_mc': .*expected both > 0"):
+        validate_config(raw)
+
+
+def test_duplicate_test_area_names_are_a_config_error():
+    raw = _raw()
+    area = dict(raw["split"]["test_areas"][0])
+    raw["split"]["test_areas"] = [area, dict(area)]
+    with pytest.raises(ConfigError, match=r"split.test_areas.1.name: '.*' names an earlier test area too"):
+        validate_config(raw)
+
+
 def test_paper_config_has_the_paper_sensor_sizes():
     cfg = load_config(REPO / "config" / "paper.yaml")
     assert (cfg["sensors"]["lidar"]["rows"], cfg["sensors"]["lidar"]["columns"]) == (128, 1812)

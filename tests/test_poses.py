@@ -115,6 +115,16 @@ def test_fusion_without_gnss_during_the_drive_is_an_error():
         graph.fuse(t, _motions(T, np.random.default_rng(0)), gnss, graph.FusionParams())
 
 
+def test_fusion_with_a_single_gnss_fix_is_an_error_naming_the_file():
+    """Many frames lie within 1 s of one fix: a position, but no heading; GTSAM would fail with
+    an 'Indeterminate linear system' instead."""
+    t, T = _curve(30)
+    gnss = pd.DataFrame({"t": [float(t[len(t) // 2])], "x": [0.0], "y": [0.0], "z": [0.0], "sigma_xy": [0.3],
+                         "sigma_z": [0.3]})
+    with pytest.raises(ValueError, match="gnss.parquet: the frames' GNSS fixes within 1 s are 1 distinct fix"):
+        graph.fuse(t, _motions(T, np.random.default_rng(0)), gnss, graph.FusionParams())
+
+
 def test_quality_known_answers():
     t, T = _curve(100)
     q = pose_quality(T, T)

@@ -26,3 +26,9 @@ def test_the_matrix_and_the_sampling():
     assert sampled_frames(range(100), 10.0, 2.0) == list(range(0, 100, 5))
     assert sampled_frames([3, 1, 2], 10.0, 10.0) == [1, 2, 3]
     assert len(sampled_frames(range(100), 10.0, 0.5)) == 5
+
+
+@pytest.mark.parametrize("name", ["xdmap_r50_f0_mc", "xdmap_r0_f10_mc", "b1_r50_f0p0_nomc"])
+def test_a_zero_range_or_rate_is_refused_by_name(name):
+    with pytest.raises(ValueError, match=f"variant '{name}': .*expected both > 0"):
+        Variant.parse(name)

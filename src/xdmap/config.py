@@ -88,9 +88,15 @@ def _check_references(config: dict, source: str) -> None:
                     f"{source}: sequences.{name}.route.{k}: junction [{i}, {j}] is off the grid "
                     f"(expected 0 <= i < {grid['nx']}, 0 <= j < {grid['ny']})"
                 )
+    names = set()
     for k, area in enumerate(config["split"]["test_areas"]):
         if area["city"] not in cities:
             raise ConfigError(f"{source}: split.test_areas.{k}.city: unknown city '{area['city']}' (expected one of: {', '.join(cities)})")
+        if area["name"] in names:
+            raise ConfigError(f"{source}: split.test_areas.{k}.name: '{area['name']}' names an earlier test area too "
+                              "(expected a name per area: the split and its tables are keyed by it)")
+        names.add(area["name"])
+    _check_variants(config, source)
     detector = config["detector"]
     if detector["kind"] == "mask2former" and detector["mask2former"]["checkpoint"] is None:
         raise ConfigError(f"{source}: detector.mask2former.checkpoint: expected a local checkpoint directory "
@@ -110,6 +116,23 @@ def _check_references(config: dict, source: str) -> None:
         raise ConfigError(f"{source}: sensors.lidar.fov_up_deg: expected > fov_down_deg ({lidar['fov_down_deg']})")
     if lidar["max_range_m"] <= lidar["min_range_m"]:
         raise ConfigError(f"{source}: sensors.lidar.max_range_m: expected > min_range_m ({lidar['min_range_m']})")
+
+
+def _check_variants(config: dict, source: str) -> None:
+    """Every variant name in the config parses (a zero range or rate passes the schema's pattern)."""
+    from xdmap.variants import Variant
+
+    lists = {"labels.variants": config["labels"]["variants"], "labels.export": config["labels"]["export"],
+             "evaluation.breakdown_variants": config["evaluation"]["breakdown_variants"],
+             "training.seed_variants": config["training"]["seed_variants"],
+             **{f"training.{task}.variants": config["training"][task]["variants"]
+                for task in ("semantic2d", "panoptic2d", "semantic3d")}}
+    for key, names in lists.items():
+        for k, name in enumerate(names):
+            try:
+                Variant.parse(name)
+            except ValueError as err:
+                raise ConfigError(f"{source}: {key}.{k}: {err}") from None
 
 
 def _check_training(config: dict, source: str) -> None:

@@ -32,7 +32,11 @@ class Variant:
         if m is None:
             raise ValueError(f"variant '{name}': expected {{xdmap|b1|b2}}_r<range m>_f<rate Hz, p for the point>_"
                              f"{{mc|nomc}}, e.g. xdmap_r50_f10_mc")
-        return Variant(m.group(1), int(m.group(2)), float(m.group(3).replace("p", ".")), m.group(4) == "mc")
+        range_m, rate_hz = int(m.group(2)), float(m.group(3).replace("p", "."))
+        if range_m <= 0 or rate_hz <= 0:
+            raise ValueError(f"variant '{name}': range r{m.group(2)} and rate f{m.group(3)}: expected both > 0 "
+                             f"(an element range in m, a training sampling rate in Hz)")
+        return Variant(m.group(1), range_m, rate_hz, m.group(4) == "mc")
 
 
 def paper_matrix() -> list[Variant]:

@@ -112,10 +112,15 @@ def _chain(motions: list[Motion]) -> np.ndarray:
 
 def _align_to_gnss(chain: np.ndarray, t: np.ndarray, fixes: np.ndarray, fix_t: np.ndarray, file: str) -> np.ndarray:
     """Rotate (about z) and shift the odometry chain onto the GNSS track: the initial estimate."""
-    near = np.abs(fix_t[np.clip(np.searchsorted(fix_t, t), 0, len(fix_t) - 1)] - t) < 1.0
+    nearest = np.clip(np.searchsorted(fix_t, t), 0, len(fix_t) - 1)
+    near = np.abs(fix_t[nearest] - t) < 1.0
     if near.sum() < 2:
         raise ValueError(f"{file}: fewer than 2 frames have a GNSS fix within 1 s (expected fixes during the "
                          f"sequence, t in [{t[0]:.2f}, {t[-1]:.2f}] s); cannot place the drive in the world")
+    distinct = len(np.unique(nearest[near]))
+    if distinct < 2:  # frames near one fix only: its position, but no heading and no scale of the track
+        raise ValueError(f"{file}: the frames' GNSS fixes within 1 s are {distinct} distinct fix (expected at least 2 "
+                         f"during the sequence, t in [{t[0]:.2f}, {t[-1]:.2f}] s); cannot place the drive in the world")
     gnss_at = np.stack([np.interp(t[near], fix_t, fixes[:, i]) for i in range(3)], axis=1)
     src, dst = chain[near, :3, 3], gnss_at
     a, b = src[:, :2] - src[:, :2].mean(0), dst[:, :2] - dst[:, :2].mean(0)
