@@ -20,6 +20,8 @@ from typing import Any
 import jsonschema
 import yaml
 
+from xdmap.variants import Variant
+
 SCHEMA = "schemas/config.schema.yaml"
 
 
@@ -119,14 +121,9 @@ def _check_references(config: dict, source: str) -> None:
 
 
 def _check_variants(config: dict, source: str) -> None:
-    """Every variant name in the config parses (a zero range or rate passes the schema's pattern)."""
-    from xdmap.variants import Variant
-
-    lists = {"labels.variants": config["labels"]["variants"], "labels.export": config["labels"]["export"],
-             "evaluation.breakdown_variants": config["evaluation"]["breakdown_variants"],
-             "training.seed_variants": config["training"]["seed_variants"],
-             **{f"training.{task}.variants": config["training"][task]["variants"]
-                for task in ("semantic2d", "panoptic2d", "semantic3d")}}
+    """The rendered variants' names parse (a zero range or rate passes the schema's pattern); every
+    other variant list must name rendered ones (checked after this), except the seed variants."""
+    lists = {"labels.variants": config["labels"]["variants"], "training.seed_variants": config["training"]["seed_variants"]}
     for key, names in lists.items():
         for k, name in enumerate(names):
             try:

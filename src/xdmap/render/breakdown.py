@@ -33,6 +33,7 @@ import pandas as pd
 
 from xdmap import artifacts, labels
 from xdmap.drive import RawDrive
+from xdmap.geometry import se3
 from xdmap.metrics.semantic import N_CLASSES, ConfusionMatrix
 from xdmap.motion import PoseTrack, scan_at_reference
 from xdmap.render.range_image import project_points
@@ -50,25 +51,27 @@ def distance_bin(distance_m: np.ndarray, bin_m: float, bins: int) -> np.ndarray:
     return np.minimum((np.asarray(distance_m) // bin_m).astype(np.int64), bins - 1)
 
 
-def _lost_reasons(lost_pix: np.ndarray, lost_inst: np.ndarray, element_of: dict[int, int], hits: Hits,
-                  winner: np.ndarray, arm: np.ndarray, cylinder: set[int], W: int) -> np.ndarray:
-    """[K] reason index of lost truth pixels (flat pixel, truth instance) in 2D."""
-    out = np.full(len(lost_pix), REASONS.index("size or shape"))
-    element = np.array([element_of.get(int(i), -1) for i in lost_inst], np.int64)
-    covered = set(zip(hits.element.tolist(), hits.pixel.tolist()))
-    columns = set(zip(hits.element.tolist(), (hits.pixel % W).tolist()))
-    for k, (pix, e) in enumerate(zip(lost_pix.tolist(), element.tolist())):
+class _FrameReasons:
+    """The tests that the reasons of 2D and 3D losses share, for one frame's hits."""
+
+    def __init__(self, hits: Hits, element_of: dict[int, int], cylinder: set[int], W: int):
+        self.hits, self.element_of, self.cylinder, self.W = hits, element_of, cylinder, W
+        self.covered = set(zip(hits.element.tolist(), hits.pixel.tolist()))
+        self.columns = set(zip(hits.element.tolist(), (hits.pixel % W).tolist()))
+
+    def first(self, instance: int) -> tuple[int, str | None]:
+        """(the truth instance's element, -1 when none; "not mapped" or why its element was not
+        rendered, None when it was)."""
+        e = self.element_of.get(int(instance), -1)
         if e < 0:
-            out[k] = REASONS.index("not mapped")
-        elif e in hits.dropped:
-            out[k] = REASONS.index(_DROPPED[hits.dropped[e]])
-        elif (e, pix) in covered and winner[pix] != e:
-            out[k] = REASONS.index("occluded")
-        elif arm[k]:
-            out[k] = REASONS.index("mast arm")
-        elif e in cylinder and (e, pix % W) in columns:
-            out[k] = REASONS.index("height")
-    return out
+            return e, "not mapped"
+        return e, _DROPPED[self.hits.dropped[e]] if e in self.hits.dropped else None
+
+    def last(self, e: int, pix: int, arm: bool) -> str:
+        """What is left when the element was rendered and no nearer surface took it."""
+        if arm:
+            return "mast arm"
+        return "height" if e in self.cylinder and (e, pix % self.W) in self.columns else "size or shape"
 
 
 def breakdown(drive: RawDrive, rendered, table: pd.DataFrame, element_of: dict[int, int], track: PoseTrack,
@@ -124,22 +127,34 @@ def breakdown(drive: RawDrive, rendered, table: pd.DataFrame, element_of: dict[i
         inst_pix, cls_pix = truth["instance"][winner_pt][obj], ref_pix[obj]
         for (i, c), n in zip(*np.unique(np.stack([inst_pix, cls_pix], 1), axis=0, return_counts=True)):
             charge(i, c, "", pixels=int(n))
+        reasons = _FrameReasons(hits, element_of, cylinder, W)
         lost = obj & (preds["2d"] != ref_pix)
-        lost_pix = flat[lost]
         winner = out.instance.ravel()
         arm = np.isin(truth["object"][winner_pt][lost], list(arm_ids))
-        reasons = _lost_reasons(lost_pix, truth["instance"][winner_pt][lost], element_of, hits, winner, arm,
-                                cylinder, W)
-        for i, c, r in zip(truth["instance"][winner_pt][lost], ref_pix[lost], reasons):
-            charge(i, c, REASONS[r], pixels=1)
+        for pix, i, c, is_arm in zip(flat[lost].tolist(), truth["instance"][winner_pt][lost], ref_pix[lost], arm):
+            e, reason = reasons.first(i)
+            if reason is None:
+                reason = "occluded" if (e, pix) in reasons.covered and winner[pix] != e else reasons.last(e, pix, is_arm)
+            charge(i, c, reason, pixels=1)
         obj_pt = np.flatnonzero(np.isin(ref_pt, labels.OBJECT_CLASSES))
         for (i, c), n in zip(*np.unique(np.stack([truth["instance"][obj_pt], ref_pt[obj_pt]], 1), axis=0,
                                         return_counts=True)):
             charge(i, c, "", points=int(n))
         lost_pt = obj_pt[point_sem[obj_pt] != ref_pt[obj_pt]]
         if len(lost_pt):
-            _charge_points(lost_pt, xyz, proj, truth, element_of, hits, out, rows_of, arm_ids, cylinder,
-                           T_world_lidar, params, W, charge)
+            world = se3.apply(T_world_lidar, xyz[lost_pt])
+            pix = np.where(proj.row[lost_pt] >= 0, proj.row[lost_pt].astype(np.int64) * W + proj.col[lost_pt], -1)
+            for k, q in enumerate(lost_pt.tolist()):
+                inst = int(truth["instance"][q])
+                e, reason = reasons.first(inst)
+                if reason is None:
+                    if np.isfinite(volume_distance(rows_of[e], world[k:k + 1], T_world_lidar[:3, 3], params)[0]):
+                        reason = "occluded"  # in its volume, but another surface lies nearer the point
+                    elif (e, int(pix[k])) in reasons.covered:
+                        reason = "margin"
+                    else:
+                        reason = reasons.last(e, int(pix[k]), int(truth["object"][q]) in arm_ids)
+                charge(inst, int(truth["semantic"][q]), reason, points=1)
     dist_rows = [{"kind": kind, "bin": b, "ref": r, "pred": p, "count": int(cm.counts[r, p])}
                  for (kind, b), cm in cms.items() for r in range(N_CLASSES) for p in range(N_CLASSES)
                  if cm.counts[r, p]]
@@ -152,34 +167,6 @@ def breakdown(drive: RawDrive, rendered, table: pd.DataFrame, element_of: dict[i
                                              .assign(**keys, bin_m=bin_m)),
             artifacts.LABEL_LOSSES.conform(pd.DataFrame(
                 loss_rows, columns=["truth_instance", "class", "reason", "pixels", "points"]).assign(**keys)))
-
-
-def _charge_points(lost_pt, xyz, proj, truth, element_of, hits, out, rows_of, arm_ids, cylinder, T_world_lidar,
-                   params, W, charge) -> None:
-    """The reason of every lost truth point (see the module doc), charged."""
-    world = xyz[lost_pt] @ T_world_lidar[:3, :3].T + T_world_lidar[:3, 3]
-    sensor = T_world_lidar[:3, 3]
-    pix = np.where(proj.row[lost_pt] >= 0, proj.row[lost_pt].astype(np.int64) * W + proj.col[lost_pt], -1)
-    covered = set(zip(hits.element.tolist(), hits.pixel.tolist()))
-    columns = set(zip(hits.element.tolist(), (hits.pixel % W).tolist()))
-    for k, q in enumerate(lost_pt.tolist()):
-        inst, cls = int(truth["instance"][q]), int(truth["semantic"][q])
-        e = element_of.get(inst, -1)
-        if e < 0:
-            reason = "not mapped"
-        elif e in hits.dropped:
-            reason = _DROPPED[hits.dropped[e]]
-        elif np.isfinite(volume_distance(rows_of[e], world[k:k + 1], sensor, params)[0]):
-            reason = "occluded"  # in its volume, but another surface lies nearer the point
-        elif (e, int(pix[k])) in covered:
-            reason = "margin"
-        elif int(truth["object"][q]) in arm_ids:
-            reason = "mast arm"
-        elif e in cylinder and (e, int(pix[k]) % W) in columns:
-            reason = "height"
-        else:
-            reason = "size or shape"
-        charge(inst, cls, reason, points=1)
 
 
 def distance_table(counts: pd.DataFrame) -> pd.DataFrame:

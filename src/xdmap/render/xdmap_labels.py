@@ -44,7 +44,7 @@ from xdmap.geometry import se3
 from xdmap.geometry.primitives import (CYLINDER, centres, cylinder_axis, cylinder_surface, plate_across, plate_corners,
                                        plate_normal, plate_sdf)
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.render.range_image import image_coords, project_points, unwrap
+from xdmap.render.range_image import image_coords, project_points
 
 
 
@@ -167,12 +167,16 @@ def _near_elements(table: pd.DataFrame, T_lw: np.ndarray, lidar: SphericalLidar,
     return out, dropped
 
 
+def _seam_continuous(x: np.ndarray, period: float) -> np.ndarray:
+    """Column (or azimuth) coordinates moved by whole turns to within half a turn of the first."""
+    return x + np.round((x[0] - x) / period) * period
+
+
 def silhouette_area_deg2(outline_lidar: np.ndarray) -> float:
     """Solid angle (square degrees, azimuth x elevation) of the convex hull of an element's
     outline points [K,3] (LiDAR frame): what the filter min_area_deg2 compares."""
     p = np.asarray(outline_lidar, np.float64)
-    az = np.degrees(np.unwrap(np.arctan2(p[:, 1], p[:, 0])))
-    az = az + 360.0 * np.round((az[0] - az) / 360.0)
+    az = _seam_continuous(np.degrees(np.arctan2(p[:, 1], p[:, 0])), 360.0)
     el = np.degrees(np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1])))
     pts = np.stack([az, el], axis=1)
     if len(pts) < 3 or np.ptp(pts[:, 0]) == 0 or np.ptp(pts[:, 1]) == 0:
@@ -191,8 +195,7 @@ def _candidate_pixels(x: np.ndarray, y: np.ndarray, lidar: SphericalLidar, grow_
     if r1 < 0 or r0 > H - 1:
         return None
     rows = np.arange(max(r0, 0), min(r1, H - 1) + 1)
-    xu = x + np.round((x[0] - x) / W) * W  # seam-continuous, each within half a turn of the first
-    xu = unwrap(xu, W) if np.ptp(xu) > W / 2 else xu
+    xu = _seam_continuous(x, W)
     c0, c1 = int(np.floor(xu.min() - pad_x)), int(np.ceil(xu.max() + pad_x))
     cols = np.unique(np.arange(c0, c1 + 1) % W) if c1 - c0 < W else np.arange(W)
     return (rows[:, None] * W + cols[None, :]).ravel()
@@ -221,8 +224,8 @@ def pixel_beams(xyz: np.ndarray, lidar: SphericalLidar) -> np.ndarray:
 def _hits(elements: list[_Element], dropped: dict[int, str], T_world_lidar: np.ndarray, lidar: SphericalLidar,
           params: LabelParams, dirs: np.ndarray) -> tuple[Hits, list[_Element]]:
     """(the hits, the elements rendered); dirs: [H*W,3] the pixels' beams (:func:`pixel_beams`)."""
-    R = se3.inverse(T_world_lidar)[:3, :3]
     T_lw = se3.inverse(T_world_lidar)
+    R = T_lw[:3, :3]
     grow = np.radians(params.dilate_deg)
     dropped = dict(dropped)
     parts, rendered = [], []
@@ -324,7 +327,7 @@ def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Ele
         # at the outline's nearest range, in columns and rows, bounds the points to test
         near_m = max(float(np.hypot(el.outline[:, 0], el.outline[:, 1]).min()), 0.3)
         pad_deg = np.degrees(np.arctan2(reach_m, near_m)) + params.dilate_deg
-        xu = el.x + np.round((el.x[0] - el.x) / W) * W
+        xu = _seam_continuous(el.x, W)
         lo, hi = xu.min() - pad_deg / col_deg - 1.0, xu.max() + pad_deg / col_deg + 1.0
         windows = [(lo, hi)] if hi - lo < W else [(-np.inf, np.inf)]
         windows += [(lo + s, hi + s) for s in (-W, W) if hi - lo < W]  # the same window across the seam
