@@ -1,7 +1,7 @@
 """Label generation speed on one core at the paper's resolution (128 x 1812 LiDAR): 2D + 3D
 XD-MAP labels per frame for the true elements of the default city within 50 m (as a map), and
 the z-buffer projection against a RangeNet++-style argsort projection, in the same run.
-Goal: >= 50 frames/s."""
+Goals: >= 50 frames/s; the projection >= 2x faster than the argsort one."""
 
 from __future__ import annotations
 
@@ -41,8 +41,15 @@ def main() -> None:
         t_labels, _ = best_of(lambda: render_xdmap(xyz, T_wl, table, rig.lidar, 50.0, LabelParams()), 5)
         t_zbuf, _ = best_of(lambda: project_points(xyz, rig.lidar), 5)
         t_argsort, _ = best_of(lambda: project_points_argsort(xyz, rig.lidar), 5)
+        t_angles, _ = best_of(lambda: rig.lidar.project(xyz), 5)  # the pixel of each point, which both share
         out = render_xdmap(xyz, T_wl, table, rig.lidar, 50.0, LabelParams())
+        zbuf, (a_index, a_range) = project_points(xyz, rig.lidar), project_points_argsort(xyz, rig.lidar)
+        differ = zbuf.index != a_index
+        ties = int((differ & (zbuf.range == a_range)).sum())
         print(f"labels {name} {rig.lidar.rows}x{rig.lidar.columns}, {len(xyz) / 1e3:.0f}k points, {int(near.sum())} "
               f"elements within 50 m: {1 / t_labels:.1f} frames/s ({1e3 * t_labels:.0f} ms, 2D + 3D; "
               f"{int((out.point_semantic != labels.BACKGROUND).sum())} points labelled); projection z-buffer "
-              f"{1e3 * t_zbuf:.1f} ms vs argsort {1e3 * t_argsort:.1f} ms")
+              f"{1e3 * t_zbuf:.1f} ms vs argsort {1e3 * t_argsort:.1f} ms ({t_argsort / t_zbuf:.2f}x; both include "
+              f"the {1e3 * t_angles:.1f} ms of SphericalLidar.project; {int(differ.sum())} pixels hold another point, "
+              f"{ties} of them at an equal range)")
+    print("  goals (paper resolution, one core): labels >= 50 frames/s; projection >= 2x faster than argsort")

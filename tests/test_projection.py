@@ -1,7 +1,7 @@
 """Pinhole and spherical projection round trips, FOV flags and the +-180 deg seam."""
 
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from xdmap.geometry.pinhole import PinholeCamera
@@ -87,3 +87,31 @@ def test_irregular_beams_nearest_row():
     r, _, _, valid = lidar.project(pts)
     assert list(r[valid]) == [0, 1, 0, 2, 3, 4, 4]
     assert list(valid) == [True] * 7 + [False]
+
+
+@settings(deadline=None, max_examples=60)
+@given(st.lists(st.floats(-40.0, 40.0), min_size=2, max_size=40, unique=True), st.integers(0, 2**32 - 1))
+def test_the_row_lookup_equals_a_binary_search_over_the_beam_midpoints(elevations, seed):
+    """The elevation-bin lookup of SphericalLidar.project gives the row a binary search gives,
+    for irregular beams, for random points and for points on and next to every boundary."""
+    el = np.array(sorted(elevations, reverse=True))
+    if np.min(-np.diff(el)) < 1e-3:
+        return
+    lidar = SphericalLidar(el, 90, 0.1, 100.0, 0.5)
+    bounds = (el[:-1] + el[1:]) / 2.0
+    top, bottom = lidar.vertical_fov_deg
+    edges = np.r_[bounds, top, bottom]
+    probe = np.r_[edges, np.nextafter(edges, 90.0), np.nextafter(edges, -90.0),
+                  np.random.default_rng(seed).uniform(bottom - 5.0, top + 5.0, 500)]
+    e = np.radians(probe)
+    pts = np.stack([np.cos(e), np.zeros_like(e), np.sin(e)], axis=1) * 9.0
+    row, _, _, valid = lidar.project(pts)
+    el_pts = np.degrees(np.arctan2(pts[:, 2], np.hypot(pts[:, 0], pts[:, 1])))
+    expected = np.searchsorted(-bounds, -el_pts, side="right")
+    assert np.array_equal(valid, (el_pts <= top) & (el_pts >= bottom))
+    assert np.array_equal(row[valid], expected[valid]) and (row[~valid] == -1).all()
+
+
+def test_beam_directions_are_computed_once_and_read_only():
+    d = LIDAR.directions()
+    assert d is LIDAR.directions() and not d.flags.writeable

@@ -80,3 +80,8 @@ def test_network_inputs_hold_the_winning_point():
     r, c = np.nonzero(valid & (channels[0] < 6))
     assert channels[:, r[0], c[0]].tolist() == pytest.approx([5.0, 5.0, 0.0, 0.0, 0.7])
     assert (channels[:, ~valid] == 0).all()
+
+
+def test_projection_depth_is_the_norm_of_each_point_bit_for_bit():
+    xyz = np.random.default_rng(3).normal(0.0, 20.0, (5000, 3))
+    assert np.array_equal(project_points(xyz, LIDAR).depth, np.linalg.norm(xyz, axis=1))

@@ -10,7 +10,9 @@ from hypothesis import strategies as st
 from xdmap import labels
 from xdmap.geometry import se3
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.render.xdmap_labels import LabelParams, cast_cylinder, element_hits, render_xdmap, within_range
+from xdmap.render.range_image import project_points
+from xdmap.render.xdmap_labels import (LabelParams, PixelBeams, cast_cylinder, element_hits, pixel_beams, render_xdmap,
+                                       volume_distance, within_range)
 
 LIDAR = SphericalLidar.uniform(32, 15.0, -25.0, 720, 0.1, 100.0, 0.5)
 T_WL = se3.make(np.eye(3), [0.0, 0.0, 1.9])  # LiDAR 1.9 m above the world origin
@@ -175,3 +177,39 @@ def test_an_empty_map_labels_every_pixel_and_point_background():
     out = render_xdmap(xyz, T_WL, artifacts.MAP.empty(), LIDAR, 50.0, LabelParams())
     assert out.semantic.shape == (LIDAR.rows, LIDAR.columns) and not out.instance.any() and not out.semantic.any()
     assert out.point_semantic.tolist() == [labels.BACKGROUND] * 2 and out.point_instance.tolist() == [0, 0]
+
+
+def test_point_labels_bucketed_by_column_equal_a_scan_of_every_point():
+    """label_points takes each element's candidate points from the projection's column buckets
+    (the seam included); every point of a labelling volume is found, as a test of all points
+    against every volume finds it."""
+    rows = [_pole(1, 10.0, -3.0), _pole(2, -12.0, 0.2, r=0.3), _sign(3, 12.0, 0.0, yaw=np.pi),
+            _pole(4, 0.5, 8.0, r=0.2, h=4.0, label=labels.TRAFFIC_LIGHT)]
+    rng = np.random.default_rng(11)
+    table = pd.DataFrame(rows)
+    centres = np.array([[10.0, -3.0, 2.0], [-12.0, 0.2, 2.0], [12.0, 0.0, 2.5], [0.5, 8.0, 2.0]])
+    pts_world = np.concatenate([c + rng.normal(0.0, 0.25, (400, 3)) for c in centres])
+    xyz = se3.apply(se3.inverse(T_WL), pts_world)
+    out = _render(rows, xyz=xyz)
+    params = LabelParams()
+    best = np.full(len(xyz), np.inf)
+    expected = np.zeros(len(xyz), np.uint32)
+    for row in table.to_dict("records"):
+        dist = volume_distance(row, pts_world, T_WL[:3, 3], params)
+        better = dist < best
+        best[better], expected[better] = dist[better], row["element"]
+    assert (expected > 0).sum() > 300 and set(np.unique(expected)) == {0, 1, 2, 3, 4}
+    assert np.array_equal(out.point_instance, expected)
+
+
+def test_pixel_beams_point_at_the_return_each_pixel_holds():
+    rng = np.random.default_rng(5)
+    xyz = rng.normal(0.0, 15.0, (3000, 3))
+    beams = pixel_beams(xyz, LIDAR)
+    proj = project_points(xyz, LIDAR)
+    held = proj.index.ravel() >= 0
+    p = xyz[proj.index.ravel()[held]]
+    assert np.array_equal(beams[held], p / np.linalg.norm(p, axis=1, keepdims=True))
+    assert np.array_equal(beams[~held], LIDAR.directions().reshape(-1, 3)[~held])
+    pix = rng.integers(0, LIDAR.rows * LIDAR.columns, 50)
+    assert np.array_equal(PixelBeams(xyz, LIDAR)[pix], beams[pix])

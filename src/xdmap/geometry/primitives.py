@@ -84,10 +84,11 @@ def centres(table: pd.DataFrame) -> np.ndarray:
     """[N,3] centres of every row of a map table: the middle of a cylinder's axis, a plate's centre."""
     if len(table) == 0:
         return np.zeros((0, 3))
-    xyz = table[["x", "y", "z"]].to_numpy(np.float64).copy()
-    cyl = (table["shape"] == CYLINDER).to_numpy()
-    half = table.loc[cyl, "height"].to_numpy(np.float64) / 2
-    xyz[cyl, 0] += table.loc[cyl, "tilt_x"].to_numpy(np.float64) * half
-    xyz[cyl, 1] += table.loc[cyl, "tilt_y"].to_numpy(np.float64) * half
+    column = {c: table[c].to_numpy(np.float64) for c in ("x", "y", "z", "height", "tilt_x", "tilt_y")}
+    xyz = np.stack([column["x"], column["y"], column["z"]], axis=1)
+    cyl = table["shape"].to_numpy() == CYLINDER
+    half = column["height"][cyl] / 2
+    xyz[cyl, 0] += column["tilt_x"][cyl] * half
+    xyz[cyl, 1] += column["tilt_y"][cyl] * half
     xyz[cyl, 2] += half
     return xyz

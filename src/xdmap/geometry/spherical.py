@@ -20,6 +20,7 @@ is also when the camera exposes, so the middle of the sweep is the scan's refere
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -75,27 +76,54 @@ class SphericalLidar:
         return self.sweep_period_s * ((c + 0.5) / self.columns - 0.5)
 
     def directions(self) -> np.ndarray:
-        """[H, W, 3] float64 unit ray directions of every (row, column) beam centre."""
+        """[H, W, 3] float64 unit ray directions of every (row, column) beam centre (read-only,
+        computed once per sensor)."""
+        return self._directions
+
+    @cached_property
+    def _directions(self) -> np.ndarray:
         el = np.radians(self.elevations_deg)[:, None]
         az = self.column_azimuth()[None, :]
-        return np.stack(np.broadcast_arrays(np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)), axis=-1)
+        dirs = np.stack(np.broadcast_arrays(np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)), axis=-1)
+        dirs.setflags(write=False)
+        return dirs
+
+    @cached_property
+    def _row_lookup(self) -> tuple[float, float, np.ndarray, np.ndarray]:
+        """(top bound, bin width, [B] first-guess row per elevation bin, [H+1] padded bounds) for
+        :meth:`project`: bins half the least beam spacing wide, so a guess is off by at most one."""
+        el = self.elevations_deg
+        bounds = (el[:-1] + el[1:]) / 2.0
+        top, bottom = self.vertical_fov_deg
+        width = float(np.min(-np.diff(el))) / 2.0
+        edges = top - width * np.arange(int(np.ceil((top - bottom) / width)) + 2)
+        guess = np.searchsorted(-bounds, -edges, side="right")
+        return top, width, guess, np.r_[np.inf, bounds, -np.inf]
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Map [N,3] LiDAR-frame points to pixels.
 
         Returns (row [N] int32, col [N] int32, range [N] float64 in m, valid [N] bool).
         valid is False for points outside the vertical FOV or at the origin; their row is
-        -1 (col and range are still computed).
+        -1 (col and range are still computed). The row is the nearest beam, exactly as a
+        binary search over the midpoints between beam elevations would find it: an elevation
+        bin's first guess, corrected by one comparison on each side.
         """
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        rng = np.linalg.norm(p, axis=1)
-        az = np.arctan2(p[:, 1], p[:, 0])
-        el = np.degrees(np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1])))
+        x, y, z = np.ascontiguousarray(p.T)
+        r2 = x * x
+        r2 += y * y
+        rng = np.sqrt(r2 + z * z)  # the same sum as np.linalg.norm(p, axis=1), bit for bit
+        az = np.arctan2(y, x)
+        el = np.degrees(np.arctan2(z, np.hypot(x, y)))
         col = np.floor((np.pi - az) / (2.0 * np.pi) * self.columns).astype(np.int64) % self.columns
-        # nearest beam: boundaries between beams are the midpoints of their elevations
-        bounds = (self.elevations_deg[:-1] + self.elevations_deg[1:]) / 2.0
-        row = np.searchsorted(-bounds, -el, side="right")
-        top, bottom = self.vertical_fov_deg
+        top, width, guess, padded = self._row_lookup
+        _, bottom = self.vertical_fov_deg
         valid = (el <= top) & (el >= bottom) & (rng > 0.0)
-        row = np.where(valid, row, -1)
+        k = ((top - np.where(valid, el, top)) / width).astype(np.int64)  # outside the FOV: any bin, row -1 below
+        row = guess[np.minimum(k, len(guess) - 1)]
+        # padded[r] is the boundary above row r, padded[r + 1] the one below it
+        row += el <= padded[row + 1]
+        row -= el > padded[row]
+        row[~valid] = -1
         return row.astype(np.int32), col.astype(np.int32), rng, valid

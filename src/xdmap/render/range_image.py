@@ -34,6 +34,7 @@ class RangeProjection:
     row: np.ndarray  # [N] int32, -1 outside the vertical FOV
     col: np.ndarray  # [N] int32
     winner: np.ndarray  # [N] bool: the point holds its pixel
+    depth: np.ndarray | None = None  # [N] float64 range of every point (m), as np.linalg.norm gives it
 
     @property
     def valid(self) -> np.ndarray:
@@ -42,23 +43,27 @@ class RangeProjection:
 
 
 def project_points(xyz: np.ndarray, lidar: SphericalLidar) -> RangeProjection:
-    """Range image of [N,3] points (LiDAR frame) with the z-buffer described above."""
+    """Range image of [N,3] points (LiDAR frame) with the z-buffer described above: one
+    ``np.minimum.at`` for each pixel's least range, and a second, over the points at that
+    range only, for the lowest index among them."""
     row, col, rng, valid = lidar.project(xyz)
     H, W = lidar.shape
     n = len(rng)
-    pix = np.where(valid, row.astype(np.int64) * W + col, -1)
     idx = np.flatnonzero(valid)
+    pix = row[idx].astype(np.int64) * W + col[idx]
+    r = rng[idx]
     zbuf = np.full(H * W, np.inf)
-    np.minimum.at(zbuf, pix[idx], rng[idx])
-    nearest = idx[rng[idx] == zbuf[pix[idx]]]
+    np.minimum.at(zbuf, pix, r)
+    at_least = r == zbuf[pix]
     first = np.full(H * W, n, np.int64)
-    np.minimum.at(first, pix[nearest], nearest)
-    index = np.where(first < n, first, -1)
+    np.minimum.at(first, pix[at_least], idx[at_least])
+    held = first < n
+    index = np.where(held, first, -1)
     winner = np.zeros(n, bool)
-    winner[index[index >= 0]] = True
-    r = np.full(H * W, -1.0, np.float32)
-    r[index >= 0] = rng[index[index >= 0]]
-    return RangeProjection(index.reshape(H, W), r.reshape(H, W), row, col.astype(np.int32), winner)
+    winner[first[held]] = True
+    image = np.full(H * W, -1.0, np.float32)
+    image[held] = zbuf[held]
+    return RangeProjection(index.reshape(H, W), image.reshape(H, W), row, col, winner, rng)
 
 
 def project_points_argsort(xyz: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray, np.ndarray]:

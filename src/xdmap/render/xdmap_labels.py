@@ -35,17 +35,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pandas as pd
-from scipy.spatial import ConvexHull
 
 from xdmap import labels
 from xdmap.geometry import se3
 from xdmap.geometry.primitives import (CYLINDER, centres, cylinder_axis, cylinder_surface, plate_across, plate_corners,
                                        plate_normal, plate_sdf)
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.render.range_image import image_coords, project_points
-
+from xdmap.render.range_image import RangeProjection, image_coords, project_points
 
 
 def within_range(points_lidar: np.ndarray, range_m: float) -> np.ndarray:
@@ -115,7 +114,7 @@ def cast_cylinder(dirs: np.ndarray, foot: np.ndarray, top: np.ndarray, radius: f
     t1 = np.where(A > 1e-12, (-half_b - root) / np.maximum(A, 1e-12), -np.inf)
     t2 = np.where(A > 1e-12, (-half_b + root) / np.maximum(A, 1e-12), np.inf)
     # along the axis: s(t) = t da + wa must lie within [-grow, length + grow]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a beam along the ends: inf, handled below
         s_lo, s_hi = (-grow - wa) / da, (length + grow - wa) / da
     parallel = np.abs(da) < 1e-12
     inside_ends = (wa >= -grow) & (wa <= length + grow)
@@ -174,14 +173,15 @@ def _seam_continuous(x: np.ndarray, period: float) -> np.ndarray:
 
 def silhouette_area_deg2(outline_lidar: np.ndarray) -> float:
     """Solid angle (square degrees, azimuth x elevation) of the convex hull of an element's
-    outline points [K,3] (LiDAR frame): what the filter min_area_deg2 compares."""
+    outline points [K,3] (LiDAR frame): what the filter min_area_deg2 compares. The hull is
+    OpenCV's, in float32 about the outline's mean (errors near 1e-7 square degrees)."""
     p = np.asarray(outline_lidar, np.float64)
     az = _seam_continuous(np.degrees(np.arctan2(p[:, 1], p[:, 0])), 360.0)
     el = np.degrees(np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1])))
     pts = np.stack([az, el], axis=1)
     if len(pts) < 3 or np.ptp(pts[:, 0]) == 0 or np.ptp(pts[:, 1]) == 0:
         return 0.0
-    return float(ConvexHull(pts).volume)  # in 2D, the hull's "volume" is its area
+    return float(cv2.contourArea(cv2.convexHull((pts - pts.mean(axis=0)).astype(np.float32))))
 
 
 def _candidate_pixels(x: np.ndarray, y: np.ndarray, lidar: SphericalLidar, grow_deg: float) -> np.ndarray | None:
@@ -206,24 +206,38 @@ def element_hits(T_world_lidar: np.ndarray, table: pd.DataFrame, lidar: Spherica
     """The pixels each element within tau covers, undilated and grown (see the module doc), for a
     scan xyz [N,3] (LiDAR frame; none: every pixel's beam through its centre)."""
     return _hits(*_near_elements(table, se3.inverse(T_world_lidar), lidar, range_m), T_world_lidar, lidar, params,
-                 pixel_beams(xyz, lidar))[0]
+                 PixelBeams(xyz, lidar))[0]
+
+
+class PixelBeams:
+    """The unit beam of each pixel (LiDAR frame): towards the return the pixel holds (the range
+    image's z-buffer winner), through the pixel's centre where it holds none. Indexed by flat
+    pixel indices, it computes the beams of those pixels only."""
+
+    def __init__(self, xyz: np.ndarray, lidar: SphericalLidar, proj: RangeProjection | None = None):
+        self.xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+        self.centres = lidar.directions().reshape(-1, 3)
+        if proj is None and len(self.xyz):
+            proj = project_points(self.xyz, lidar)
+        self.index = proj.index.ravel() if proj is not None else np.full(len(self.centres), -1, np.int64)
+        self.depth = proj.depth if proj is not None else np.zeros(0)
+
+    def __getitem__(self, pix: np.ndarray) -> np.ndarray:
+        beams = self.centres[pix]
+        i = self.index[pix]
+        held = i >= 0
+        beams[held] = self.xyz[i[held]] / self.depth[i[held], None]
+        return beams
 
 
 def pixel_beams(xyz: np.ndarray, lidar: SphericalLidar) -> np.ndarray:
-    """[H*W,3] unit beam of every pixel (LiDAR frame): towards the return the pixel holds (the
-    range image's z-buffer winner), through the pixel's centre where it holds none."""
-    dirs = lidar.directions().reshape(-1, 3).copy()
-    if len(xyz):
-        index = project_points(xyz, lidar).index.ravel()
-        held = index >= 0
-        p = np.asarray(xyz, np.float64)[index[held]]
-        dirs[held] = p / np.linalg.norm(p, axis=1, keepdims=True)
-    return dirs
+    """[H*W,3] the beam of every pixel (:class:`PixelBeams`)."""
+    return PixelBeams(xyz, lidar)[np.arange(lidar.rows * lidar.columns)]
 
 
 def _hits(elements: list[_Element], dropped: dict[int, str], T_world_lidar: np.ndarray, lidar: SphericalLidar,
-          params: LabelParams, dirs: np.ndarray) -> tuple[Hits, list[_Element]]:
-    """(the hits, the elements rendered); dirs: [H*W,3] the pixels' beams (:func:`pixel_beams`)."""
+          params: LabelParams, dirs: PixelBeams) -> tuple[Hits, list[_Element]]:
+    """(the hits, the elements rendered); dirs: the pixels' beams."""
     T_lw = se3.inverse(T_world_lidar)
     R = T_lw[:3, :3]
     grow = np.radians(params.dilate_deg)
@@ -304,20 +318,33 @@ def volume_distance(row: dict | pd.Series, points_world: np.ndarray, sensor_worl
     return np.where(inside, np.abs(plane), np.inf)
 
 
+def _column_runs(lo: float, hi: float, W: int) -> list[tuple[int, int]]:
+    """Inclusive runs of columns (0..W-1) that hold every point whose column coordinate lies in
+    [lo, hi] or one turn to either side: a point's column is floor(x + 0.5) mod W, give or take
+    the rounding, so one column of slack on each side."""
+    c0, c1 = int(np.floor(lo + 0.5)) - 1, int(np.floor(hi + 0.5)) + 1
+    if c1 - c0 + 1 >= W:
+        return [(0, W - 1)]
+    a, b = c0 % W, c1 % W
+    return [(a, b)] if a <= b else [(a, W - 1), (0, b)]
+
+
 def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Element], lidar: SphericalLidar,
-                 params: LabelParams) -> tuple[np.ndarray, np.ndarray]:
+                 params: LabelParams, proj: RangeProjection | None = None) -> tuple[np.ndarray, np.ndarray]:
     """([N] uint8 class, [N] uint32 element) of points [N,3] (LiDAR frame): the rendered elements'
-    labelling volumes, nearest surface first (see the module doc)."""
+    labelling volumes, nearest surface first (see the module doc). proj: the scan's projection,
+    if it is at hand (its columns bucket the points)."""
     n = len(xyz)
     best = np.full(n, np.inf)
     owner = np.zeros(n, np.uint32)
     cls = np.zeros(n, np.uint8)
     if n == 0 or not elements:
         return cls, owner
-    x, y, _ = image_coords(xyz, lidar)
     W = lidar.columns
-    order = np.argsort(x, kind="stable")  # points by column coordinate: each element takes a window
-    xs = x[order]
+    col = proj.col if proj is not None else lidar.project(xyz)[1]
+    # points by column (a radix sort: columns fit 16 bits): each element takes a window of columns
+    order = np.argsort(col.astype(np.uint16), kind="stable")
+    starts = np.r_[0, np.cumsum(np.bincount(col, minlength=W))]
     col_deg, row_deg = 360.0 / W, float(np.min(-np.diff(lidar.elevations_deg)))
     reach_m = max(params.margin_pole_m, params.margin_traffic_light_m, params.sign_depth_m)
     sensor = T_world_lidar[:3, 3]
@@ -331,9 +358,11 @@ def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Ele
         lo, hi = xu.min() - pad_deg / col_deg - 1.0, xu.max() + pad_deg / col_deg + 1.0
         windows = [(lo, hi)] if hi - lo < W else [(-np.inf, np.inf)]
         windows += [(lo + s, hi + s) for s in (-W, W) if hi - lo < W]  # the same window across the seam
-        cand = np.unique(np.concatenate([order[np.searchsorted(xs, a):np.searchsorted(xs, b, "right")]
-                                         for a, b in windows]))
-        cand = cand[(y[cand] >= el.y.min() - pad_deg / row_deg - 1.0) & (y[cand] <= el.y.max() + pad_deg / row_deg + 1.0)]
+        cand = np.sort(np.concatenate([order[starts[a]:starts[b + 1]] for a, b in _column_runs(lo, hi, W)]))
+        x, y, _ = image_coords(xyz[cand], lidar)
+        inside = np.logical_or.reduce([(x >= a) & (x <= b) for a, b in windows])
+        inside &= (y >= el.y.min() - pad_deg / row_deg - 1.0) & (y <= el.y.max() + pad_deg / row_deg + 1.0)
+        cand = cand[inside]
         if len(cand) == 0:
             continue
         world = se3.apply(T_world_lidar, xyz[cand])
@@ -357,12 +386,13 @@ def render_with_hits(xyz: np.ndarray, T_world_lidar: np.ndarray, table: pd.DataF
                      range_m: float, params: LabelParams = LabelParams()) -> tuple[Labels, Hits]:
     """:func:`render_xdmap`, and the hits it composed (what the loss breakdown reads)."""
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+    proj = project_points(xyz, lidar) if len(xyz) else None
     hits, rendered = _hits(*_near_elements(table, se3.inverse(T_world_lidar), lidar, range_m), T_world_lidar, lidar,
-                           params, pixel_beams(xyz, lidar))
+                           params, PixelBeams(xyz, lidar, proj))
     instance = compose(hits, lidar.shape, dilated=True)
     instance0 = compose(hits, lidar.shape, dilated=False)
     class_of = np.zeros(int(table["element"].max()) + 1 if len(table) else 1, np.uint8)
     if len(table):
         class_of[table["element"].astype(int).to_numpy()] = table["class"].astype(int).to_numpy()
-    point_sem, point_inst = label_points(xyz, T_world_lidar, rendered, lidar, params)
+    point_sem, point_inst = label_points(xyz, T_world_lidar, rendered, lidar, params, proj)
     return Labels(class_of[instance], instance, point_sem, point_inst, class_of[instance0], instance0), hits
