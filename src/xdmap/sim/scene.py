@@ -197,9 +197,12 @@ class Scene:
 
     @staticmethod
     def _rays(origins: np.ndarray, dirs: np.ndarray) -> o3d.core.Tensor:
-        """[N,6] float32 Open3D rays, built once per cast and shared by every scene cast against."""
-        rays = np.concatenate([np.broadcast_to(origins, dirs.shape), dirs], axis=-1).reshape(-1, 6)
-        return o3d.core.Tensor(rays.astype(np.float32))
+        """[N,6] float32 Open3D rays, built once per cast and shared by every scene cast against
+        (written straight into float32: a paper-size image has 6.3 M rays)."""
+        rays = np.empty(dirs.shape[:-1] + (6,), np.float32)
+        rays[..., :3] = origins
+        rays[..., 3:] = dirs
+        return o3d.core.Tensor(rays.reshape(-1, 6))
 
     def _cast_static(self, rays: o3d.core.Tensor, shape: tuple[int, ...], nthreads: int) -> Hits:
         out = self.raycaster.cast_rays(rays, nthreads=nthreads)
@@ -231,13 +234,13 @@ class Scene:
             v, tri = object_mesh(row, self.templates)
             cars.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(tri.astype(np.uint32)))
         out = cars.cast_rays(rays, nthreads=nthreads)
-        d = out["t_hit"].numpy().astype(np.float64).reshape(hits.distance.shape)
-        nearer = d < hits.distance
+        d = out["t_hit"].numpy().reshape(hits.distance.shape)
+        nearer = d < hits.distance  # float32 against float64: compared exactly, as after a cast
         owner = np.array([self.moving.ids[k] for k in near], dtype=np.int64)
-        geometry = out["geometry_ids"].numpy().reshape(d.shape).astype(np.int64)
+        geometry = out["geometry_ids"].numpy().reshape(d.shape)
         hits.distance[nearer] = d[nearer]
-        hits.object[nearer] = owner[geometry[nearer]]
-        hits.normal[nearer] = out["primitive_normals"].numpy().astype(np.float64).reshape(d.shape + (3,))[nearer]
+        hits.object[nearer] = owner[geometry[nearer].astype(np.int64)]
+        hits.normal[nearer] = out["primitive_normals"].numpy().reshape(d.shape + (3,))[nearer]
         return hits
 
     def cast_sweep(self, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, max_range: float,

@@ -17,6 +17,7 @@ from xdmap.sim.scene import Scene
 from xdmap.sim.trajectory import Trajectory
 
 _SEMANTIC, _REFLECTIVITY, _ALBEDO = labels.kind_table()
+_ALBEDO32 = _ALBEDO.astype(np.float32)
 SUN = np.array([0.4, 0.3, 0.87]) / np.linalg.norm([0.4, 0.3, 0.87])
 SKY = np.array([170.0, 200.0, 235.0])
 
@@ -51,19 +52,25 @@ def lidar_scan(scene: Scene, lidar: SphericalLidar, T_vehicle_lidar: np.ndarray,
     T_world_lidar = trajectory.poses(times) @ T_vehicle_lidar  # [W,4,4]
     dirs_lidar = lidar.directions()  # [H,W,3]
     # per-column rotation as one batched matmul: [W,H,3] @ [W,3,3]^T (much faster than einsum)
-    dirs_world = np.matmul(dirs_lidar.transpose(1, 0, 2), T_world_lidar[:, :3, :3].transpose(0, 2, 1)).transpose(1, 0, 2)
+    by_column = np.matmul(dirs_lidar.transpose(1, 0, 2), T_world_lidar[:, :3, :3].transpose(0, 2, 1))  # [W,H,3]
+    dirs_world = by_column.transpose(1, 0, 2)
     hits = scene.cast_sweep(T_world_lidar[:, :3, 3], dirs_world, times, lidar.max_range_m, nthreads=nthreads)
     rng_noise = rng.normal(0.0, noise.range_sigma_m, hits.distance.shape)
     keep_draw = rng.random(hits.distance.shape) >= noise.dropout
     intensity_noise = rng.normal(0.0, 0.02, hits.distance.shape)
     measured = hits.distance + rng_noise
     valid = np.isfinite(hits.distance) & (measured >= lidar.min_range_m) & (measured <= lidar.max_range_m) & keep_draw
-    ring, column = np.nonzero(valid)
-    obj = hits.object[valid]
-    cos_incidence = np.abs((hits.normal[valid] * dirs_world[valid]).sum(axis=1))
-    intensity = np.clip(_REFLECTIVITY[scene.kind_of[obj]] * (0.3 + 0.7 * cos_incidence) + intensity_noise[valid], 0.0, 1.0)
+    # flat indices of the returns, in row-major order (what np.nonzero gives): np.take with them
+    # is several times faster than boolean masks over the [H,W,3] arrays
+    idx = np.flatnonzero(valid)
+    ring, column = np.divmod(idx, lidar.columns)
+    obj = np.take(hits.object, idx)
+    beams = np.take(by_column.reshape(-1, 3), column * lidar.rows + ring, axis=0)
+    cos_incidence = np.abs((np.take(hits.normal.reshape(-1, 3), idx, axis=0) * beams).sum(axis=1))
+    intensity = np.clip(_REFLECTIVITY[scene.kind_of[obj]] * (0.3 + 0.7 * cos_incidence) + np.take(intensity_noise, idx),
+                        0.0, 1.0)
     scan = Scan(
-        xyz=(dirs_lidar[valid] * measured[valid, None]).astype(np.float32),
+        xyz=(np.take(dirs_lidar.reshape(-1, 3), idx, axis=0) * np.take(measured, idx)[:, None]).astype(np.float32),
         intensity=intensity.astype(np.float32),
         t=times[column],
         ring=ring.astype(np.uint16),
@@ -83,13 +90,17 @@ def camera_image(scene: Scene, camera: PinholeCamera, rays_cam: np.ndarray, T_ve
     dirs = rays_cam @ T_world_camera[:3, :3].T
     hits = scene.cast_at(T_world_camera[:3, 3], dirs, t_trigger, max_range, nthreads=nthreads)
     hit = np.isfinite(hits.distance)
-    # shading in float32: a paper-size image has 19 M channel values
+    # shading in float32: a paper-size image has 19 M channel values; the sky is computed for
+    # the pixels that show it only
     shade = (0.35 + 0.65 * np.abs(hits.normal @ SUN)).astype(np.float32)
-    albedo = _ALBEDO[scene.kind_of[hits.object]].astype(np.float32)
-    sky = (SKY * (0.85 + 0.15 * (1.0 - np.clip(dirs[..., 2:3], 0.0, 1.0)))).astype(np.float32)
-    rgb = np.where(hit[..., None], albedo * shade[..., None], sky)
+    rgb = _ALBEDO32[scene.kind_of[hits.object]]
+    rgb *= shade[..., None]
+    sky = ~hit
+    rgb[sky] = SKY * (0.85 + 0.15 * (1.0 - np.clip(dirs[sky][:, 2:3], 0.0, 1.0)))
     rgb += np.float32(noise_dn) * rng.standard_normal(rgb.shape, dtype=np.float32)
-    return np.clip(np.rint(rgb), 0, 255).astype(np.uint8), np.where(hit, hits.object, 0).astype(np.uint16)
+    np.rint(rgb, out=rgb)
+    np.clip(rgb, 0, 255, out=rgb)
+    return rgb.astype(np.uint8), np.where(hit, hits.object, 0).astype(np.uint16)
 
 
 @dataclass(frozen=True)
