@@ -20,7 +20,8 @@ from xdmap.mapping.associate import AssociationParams, associate
 from xdmap.mapping.build import MapParams, Visibility, build_map, detection_rates
 from xdmap.mapping.export import save_ply
 from xdmap.mapping.facing import FacingParams, column_points, front_vote
-from xdmap.mapping.fit import Evidence, Fit, FitParams, fit_cylinder, fit_sign, plate_sdf, ray_cylinder_sdf
+from xdmap.mapping.fit import (Evidence, Fit, FitParams, fit_cylinder, fit_sign, plate_sdf, ray_cylinder_sdf,
+                               ray_cylinder_sdf_many)
 from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map
@@ -68,6 +69,19 @@ def test_ray_cylinder_sdf_is_zero_on_grazing_rays_and_signed_elsewhere():
     sdf, t = ray_cylinder_sdf(origins, rays, p0, p1, r)
     assert sdf[:3] == pytest.approx([0.0, 0.0, 0.1], abs=1e-5) and sdf[3] == pytest.approx(-0.2, abs=1e-5)
     assert t[0] == pytest.approx(10.0, abs=1e-3) and t[1] == pytest.approx(np.linalg.norm(rim - origins[1]), abs=1e-3)
+
+
+def test_one_search_for_several_cylinders_equals_a_call_for_each_bit_for_bit():
+    """The Jacobian's steps share one golden-section search (ray_cylinder_sdf_many)."""
+    ev = cylinder_evidence(r=0.18, z0=3.0, z1=3.9)[0]
+    rng = np.random.default_rng(2)
+    cylinders = [(np.array([12.0, 4.0, 3.0]) + rng.normal(0, 0.05, 3), np.array([12.0, 4.0, 3.9]) + rng.normal(0, 0.05, 3),
+                  0.18 + 0.01 * k) for k in range(8)]
+    together = ray_cylinder_sdf_many(ev.origins, ev.rays, cylinders)
+    for (p0, p1, r), (sdf, t) in zip(cylinders, together):
+        alone = ray_cylinder_sdf(ev.origins, ev.rays, p0, p1, r)
+        assert np.array_equal(sdf, alone[0]) and np.array_equal(t, alone[1])
+    assert ray_cylinder_sdf_many(ev.origins, ev.rays, []) == []
 
 
 def test_cylinder_fit_places_a_traffic_light_s_ends_at_its_silhouette_rim():

@@ -148,11 +148,41 @@ def _golden_min(f, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarr
     for _ in range(SEARCH_ITERATIONS):
         left = fc <= fd  # the minimum lies in [lo, d], where c becomes the upper probe; else in [c, hi]
         lo, hi = np.where(left, lo, c), np.where(left, d, hi)
-        x = np.where(left, hi - GOLDEN * (hi - lo), lo + GOLDEN * (hi - lo))
+        step = GOLDEN * (hi - lo)
+        x = np.where(left, hi - step, lo + step)
         fx = f(x)
         c, d, fc, fd = np.where(left, x, d), np.where(left, c, x), np.where(left, fx, fd), np.where(left, fc, fx)
     best = fc <= fd
     return np.where(best, fc, fd), np.where(best, c, d)
+
+
+def _along_ray_sdf(a0, a1, c0, c1, c2, r, length):
+    """The solid cylinder's signed distance at range s along rays (:func:`solid_cylinder_sdf` of
+    along = a0 + a1 s, radial = sqrt(c0 + s (2 c1 + c2 s))), as one function of s [K] with the
+    constant terms computed once: the same values, bit for bit, in fewer operations."""
+    twice_c1, half = 2 * c1, length / 2
+
+    def f(s):
+        radial = c2 * s
+        radial += twice_c1
+        radial *= s
+        radial += c0
+        np.maximum(radial, 0.0, out=radial)
+        np.sqrt(radial, out=radial)
+        side = np.subtract(radial, r, out=radial)
+        cap = a1 * s
+        cap += a0
+        cap -= half
+        np.abs(cap, out=cap)
+        cap -= half
+        inner = np.maximum(side, cap)
+        np.minimum(inner, 0.0, out=inner)
+        np.maximum(side, 0.0, out=side)
+        np.maximum(cap, 0.0, out=cap)
+        inner += np.hypot(side, cap, out=side)
+        return inner
+
+    return f
 
 
 def ray_cylinder_sdf(origins: np.ndarray, rays: np.ndarray, p0: np.ndarray, p1: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -166,43 +196,74 @@ def ray_cylinder_sdf(origins: np.ndarray, rays: np.ndarray, p0: np.ndarray, p1: 
     the signed distance of a convex solid is convex along a line. Its bracket: the ray's closest
     approach to the axis segment (range t_c, at distance D) +- (L + r + 2 D); farther along, the
     distance exceeds D, its value at t_c."""
-    length = np.linalg.norm(p1 - p0)
-    axis = (p1 - p0) / length
-    w = origins - p0
-    a0, a1 = w @ axis, rays @ axis  # along the axis at range t: a0 + a1 t
-    wp, dp = w - a0[:, None] * axis, rays - a1[:, None] * axis  # radial offset at range t: wp + t dp
-    c0, c1, c2 = (np.einsum("ij,ij->i", *pair) for pair in ((wp, wp), (wp, dp), (dp, dp)))
-    t_r = -c1 / np.maximum(c2, 1e-12)
-    side = np.sqrt(np.maximum(c0 + c1 * t_r, 0.0)) - r
-    cap = np.abs(a0 + a1 * t_r - length / 2) - length / 2
-    sdf, t = side, t_r
-    near_cap = np.flatnonzero((c2 < 1e-9) | (t_r < 0) | (cap > np.minimum(side, 0.0)))
-    if len(near_cap):
-        a0, a1, c0, c1, c2 = (v[near_cap] for v in (a0, a1, c0, c1, c2))
-        dist, t_c = ray_segment_distance(origins[near_cap], rays[near_cap], p0, p1)
-        half = length + r + 2 * dist
-        sdf, t = sdf.copy(), t.copy()
-        sdf[near_cap], t[near_cap] = _golden_min(
-            lambda s: solid_cylinder_sdf(a0 + a1 * s, np.sqrt(np.maximum(c0 + s * (2 * c1 + c2 * s), 0.0)), r, length),
-            np.maximum(t_c - half, 0.0), t_c + half)
-    return sdf, t
+    return ray_cylinder_sdf_many(origins, rays, [(p0, p1, r)])[0]
+
+
+def ray_cylinder_sdf_many(origins: np.ndarray, rays: np.ndarray,
+                          cylinders: list[tuple[np.ndarray, np.ndarray, float]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`ray_cylinder_sdf` of the same rays against several cylinders (p0, p1, r), with one
+    golden-section search for the near-cap rays of all of them: the search is elementwise, so each
+    result equals its own call bit for bit, at a fraction of the per-call cost."""
+    out, searches = [], []
+    for p0, p1, r in cylinders:
+        length = np.linalg.norm(p1 - p0)
+        axis = (p1 - p0) / length
+        w = origins - p0
+        a0, a1 = w @ axis, rays @ axis  # along the axis at range t: a0 + a1 t
+        wp, dp = w - a0[:, None] * axis, rays - a1[:, None] * axis  # radial offset at range t: wp + t dp
+        c0, c1, c2 = (np.einsum("ij,ij->i", *pair) for pair in ((wp, wp), (wp, dp), (dp, dp)))
+        t_r = -c1 / np.maximum(c2, 1e-12)
+        side = np.sqrt(np.maximum(c0 + c1 * t_r, 0.0)) - r
+        cap = np.abs(a0 + a1 * t_r - length / 2) - length / 2
+        near_cap = np.flatnonzero((c2 < 1e-9) | (t_r < 0) | (cap > np.minimum(side, 0.0)))
+        out.append([side, t_r, near_cap])
+        if len(near_cap):
+            dist, t_c = ray_segment_distance(origins[near_cap], rays[near_cap], p0, p1)
+            half = length + r + 2 * dist
+            k = len(near_cap)
+            searches.append([v[near_cap] for v in (a0, a1, c0, c1, c2)]
+                            + [np.full(k, r), np.full(k, length), np.maximum(t_c - half, 0.0), t_c + half])
+    if searches:
+        a0, a1, c0, c1, c2, r, length, lo, hi = (np.concatenate(v) for v in zip(*searches))
+        best, at = _golden_min(_along_ray_sdf(a0, a1, c0, c1, c2, r, length), lo, hi)
+        k = 0
+        for item in out:
+            n = len(item[2])
+            if n:
+                item[0], item[1] = item[0].copy(), item[1].copy()
+                item[0][item[2]], item[1][item[2]] = best[k:k + n], at[k:k + n]
+                k += n
+    return [(sdf, t) for sdf, t, _ in out]
 
 
 def cylinder_residuals(theta: np.ndarray, ev: Evidence, params: FitParams) -> tuple[np.ndarray, np.ndarray]:
     """(point residuals [2N] in m: radial distance to the surface, then distance beyond an end;
     ray residuals [M] in sigmas: the solid cylinder's least signed distance along each outline ray
     (0 where it grazes the silhouette) over pixel_sigma pixels at the range of that minimum)."""
-    p0, p1 = _cylinder_axis(theta)
-    r = theta[3]
-    axis = (p1 - p0) / np.linalg.norm(p1 - p0)
-    rel = ev.points - p0
-    along = rel @ axis
-    radial = np.linalg.norm(rel - along[:, None] * axis, axis=1) - r
-    length = np.linalg.norm(p1 - p0)
-    beyond = np.maximum(-along, 0.0) + np.maximum(along - length, 0.0)
-    sdf, rng = ray_cylinder_sdf(ev.origins, ev.rays, p0, p1, r)
-    ray_sigma = np.maximum(rng, 0.5) * ev.pixel_rad * params.pixel_sigma
-    return np.concatenate([radial, beyond]), sdf / ray_sigma
+    return cylinder_residuals_many([theta], ev, params)[0]
+
+
+def cylinder_residuals_many(thetas: list[np.ndarray], ev: Evidence,
+                            params: FitParams) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`cylinder_residuals` at several parameter vectors (a Jacobian's steps), each equal to
+    its own call (see :func:`ray_cylinder_sdf_many`)."""
+    points, cylinders = [], []
+    for theta in thetas:
+        p0, p1 = _cylinder_axis(theta)
+        r = theta[3]
+        axis = (p1 - p0) / np.linalg.norm(p1 - p0)
+        rel = ev.points - p0
+        along = rel @ axis
+        radial = np.linalg.norm(rel - along[:, None] * axis, axis=1) - r
+        length = np.linalg.norm(p1 - p0)
+        beyond = np.maximum(-along, 0.0) + np.maximum(along - length, 0.0)
+        points.append(np.concatenate([radial, beyond]))
+        cylinders.append((p0, p1, r))
+    out = []
+    for pr, (sdf, rng) in zip(points, ray_cylinder_sdf_many(ev.origins, ev.rays, cylinders)):
+        ray_sigma = np.maximum(rng, 0.5) * ev.pixel_rad * params.pixel_sigma
+        out.append((pr, sdf / ray_sigma))
+    return out
 
 
 def fit_cylinder(ev: Evidence, params: FitParams) -> Fit:
@@ -301,21 +362,30 @@ def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
     upper = np.array([np.inf, np.inf, np.inf, params.max_radius_m, np.inf, tilt, tilt])
     ends0 = theta0[[2, 4]].copy()
 
+    def funs(thetas):
+        out = []
+        for theta, (pr, rr) in zip(thetas, cylinder_residuals_many(thetas, ev, params)):
+            prior = theta[5:] / params.tilt_sigma if params.fit_tilt else np.zeros(2)
+            # weak priors keep the ends near the points' extent where no outline ray sees them
+            # (a top above every image, a foot behind a parked car)
+            ends = (theta[[2, 4]] - ends0) / params.end_sigma_m
+            out.append(np.concatenate([pr / params.point_sigma_m, rr, prior, ends,
+                                       [min(theta[4] - theta[2] - 0.1, 0.0) * 100]]))
+        return out
+
     def fun(theta):
-        pr, rr = cylinder_residuals(theta, ev, params)
-        prior = theta[5:] / params.tilt_sigma if params.fit_tilt else np.zeros(2)
-        # weak priors keep the ends near the points' extent where no outline ray sees them
-        # (a top above every image, a foot behind a parked car)
-        ends = (theta[[2, 4]] - ends0) / params.end_sigma_m
-        return np.concatenate([pr / params.point_sigma_m, rr, prior, ends, [min(theta[4] - theta[2] - 0.1, 0.0) * 100]])
+        return funs([theta])[0]
 
     def jac(theta):
-        f0 = fun(theta)
-        J = np.empty((len(f0), len(theta)))
+        steps = []
         for j in range(len(theta)):
             step = theta.copy()
             step[j] += JACOBIAN_STEP if theta[j] + JACOBIAN_STEP <= upper[j] else -JACOBIAN_STEP
-            J[:, j] = (fun(step) - f0) / (step[j] - theta[j])
+            steps.append(step)
+        f0, *fs = funs([theta] + steps)  # one batched evaluation: each equals its own fun() call
+        J = np.empty((len(f0), len(theta)))
+        for j, (step, f) in enumerate(zip(steps, fs)):
+            J[:, j] = (f - f0) / (step[j] - theta[j])
         return J
 
     return _solve(fun, np.clip(theta0, lower + 1e-9, upper - 1e-9), lower, upper, params, jac)
