@@ -28,6 +28,11 @@ split:
 poses:
   chunks: 2
 
+# A ci map has under 20 elements, too few to share between processes (at least 32 each): one
+# thread, so that the job does not hold a second core it leaves idle.
+mapping:
+  threads: 1
+
 # Every model of the paper's tables, at toy sizes: the DAG is the default's, run in minutes.
 training:
   seeds: 2

@@ -35,6 +35,10 @@ split:
 poses:
   chunks: 8
 
+# A paper-size map has about 1,900 elements: fitted by 8 processes side by side.
+mapping:
+  threads: 8
+
 # The paper's training settings (for a GPU cluster): Mask2Former Swin-T, AdamW at base lr 1e-4 with
 # the backbone at 0.4x, poly schedule, 80k iterations at batch 10 (semantic) and 68k at batch 16
 # (panoptic); Cylinder3D at its published size, AdamW lr 1e-3, weight decay 0.01, 12 epochs at batch 16.

@@ -147,3 +147,19 @@ class WallDrive:
         n = len(xyz)
         return Scan(xyz.astype(np.float32), np.zeros(n, np.float32), np.full(n, self.trigger_time(frame)),
                     np.zeros(n, np.uint16), np.zeros(n, np.uint16))
+
+
+def observations_of(ev: Evidence, label: int, n_views: int, shift: np.ndarray, first_id: int = 0) -> list:
+    """The evidence of one element split into n_views detections (its points and rays in equal
+    parts, moved by shift [3]), as association and fitting take them."""
+    from xdmap.mapping.observations import Observation
+
+    p = np.array_split(np.arange(len(ev.points)), n_views)
+    r = np.array_split(np.arange(len(ev.rays)), n_views)
+    out = []
+    for j, (a, b) in enumerate(zip(p, r)):
+        origin = ev.origins[b][0] if len(b) else ev.origins[0]
+        rays = ev.rays[b]
+        out.append(Observation(first_id + j, j, label, ev.points[a] + shift, origin + shift, rays,
+                               rays[0] if len(rays) else np.array([1.0, 0.0, 0.0]), float(ev.pixel_rad[0]), len(a)))
+    return out

@@ -149,9 +149,24 @@ def _sizes(config: dict, rule: str, seq: str | None) -> tuple[float, float]:
     return tuple(size(kind, frames, points, pixels, all_frames) for kind in SIZES[rule])
 
 
+# rules whose jobs work in processes of their own: where the config sets how many, and the
+# memory of one (MB; a process that has imported the fitting code holds 170 MB, its share of the
+# elements comes on top). Snakemake's benchmarks, and SLURM, count the processes of a job together.
+WORKERS = {"fit_map": (("mapping", "threads"), 320)}
+
+
+def workers_mb(rule: str, config: dict) -> float:
+    """What a job's worker processes add to its memory (0 where it works in one process)."""
+    if rule not in WORKERS:
+        return 0.0
+    (section, key), mb = WORKERS[rule]
+    n = config[section][key]
+    return float(n * mb) if n > 1 else 0.0
+
+
 def mem_mb(rule: str, config: dict, seq: str | None = None) -> int:
     a, b = line(rule, "max_rss_mb")
-    need = HEADROOM * (a + b * _sizes(config, rule, seq)[0])
+    need = HEADROOM * (a + b * _sizes(config, rule, seq)[0]) + workers_mb(rule, config)
     return int(math.ceil(need / MEM_STEP_MB) * MEM_STEP_MB)
 
 

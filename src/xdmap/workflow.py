@@ -155,6 +155,12 @@ def training_params(config: dict, task: str) -> dict:
     return {task: t[task], "augment": t["augment"], "device": t["device"], "threads": t["threads"]}
 
 
+def mapping_params(config: dict) -> dict:
+    """The mapping section without ``threads``: the map is the same for any count, so a change
+    of it refits nothing."""
+    return {k: v for k, v in config["mapping"].items() if k != "threads"}
+
+
 def evaluation_params(config: dict) -> dict:
     t = config["training"]
     return {k: t[k] for k in ("device", "threads", "reference_variant", "bootstrap_samples")}

@@ -17,11 +17,12 @@ rule fit_map:
         "results/benchmarks/fit_map/{seq}.tsv"
     conda:
         ENV
+    threads: config["mapping"]["threads"]
     resources:
         mem_mb=mem_mb_of("fit_map"),
         runtime=runtime_of("fit_map"),
     params:
-        mapping=config["mapping"],
+        mapping=targets.mapping_params(config),
     script:
         "../scripts/fit_map.py"
 

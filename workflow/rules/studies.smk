@@ -58,7 +58,7 @@ rule resolution_map:
         mem_mb=4000,
         runtime=120,
     params:
-        mapping=config["mapping"],
+        mapping=targets.mapping_params(config),
     script:
         "../scripts/resolution_map.py"
 

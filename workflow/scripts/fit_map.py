@@ -10,7 +10,7 @@ logs.to_file(snakemake.log[0])
 drive = RawDrive.open(snakemake.input.drive)
 table, rejected = build_map(drive, artifacts.DETECTIONS.load(snakemake.input.detections),
                             artifacts.load_poses(snakemake.input.poses).track,
-                            MapParams.from_config(snakemake.params.mapping))
+                            MapParams.from_config(snakemake.params.mapping), snakemake.threads)
 artifacts.REJECTED.save(snakemake.output.rejected, rejected, sequence=drive.meta.sequence)
 save_ply(snakemake.output.ply, table)
 artifacts.MAP.save(snakemake.output.map, table, sequence=drive.meta.sequence)

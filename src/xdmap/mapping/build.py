@@ -21,7 +21,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import pandas as pd
 
-from xdmap import artifacts, labels
+from xdmap import artifacts, labels, parallel
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.mapping.associate import CYLINDER_CLASSES, AssociationParams, associate
@@ -187,8 +187,9 @@ def detection_rates(fits: list[Fit], members: list[list[Observation]], visibilit
 
 
 def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
-              params: MapParams = MapParams()) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """(map rows as artifacts.MAP, rejected candidates as artifacts.REJECTED)."""
+              params: MapParams = MapParams(), workers: int = 1) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(map rows as artifacts.MAP, rejected candidates as artifacts.REJECTED); workers: processes
+    that fit the elements (:func:`fit_elements`)."""
     seq = drive.meta.sequence
     if len(detections) == 0:
         log.warning("%s: no detections; the map is empty", seq)
@@ -198,17 +199,19 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     groups, too_few = associate(obs, params.association)
     rejected = [_reject(k, [obs[i] for i in g], f"fewer than {params.association.min_observations} detections")
                 for k, g in enumerate(too_few)]
-    fitted, fit_time, off_height = [], 0.0, 0
-    for k, group in enumerate(groups):
+    work, off_height = [], 0
+    for group in groups:
         members = [obs[i] for i in group]
         if members[0].label == labels.TRAFFIC_LIGHT:
             off = off_height_members(members)
             off_height += int(off.sum())
             members = [o for o, bad in zip(members, off) if not bad]
-        ev = evidence(members)
-        t0 = time.perf_counter()
-        fit, costs, reason = _fit_element(members, ev, params)
-        fit_time += time.perf_counter() - t0
+        work.append((members, evidence(members)))
+    t0 = time.perf_counter()
+    results = fit_elements(work, params, workers)
+    fit_time = time.perf_counter() - t0
+    fitted = []
+    for k, ((members, ev), (fit, costs, reason)) in enumerate(zip(work, results)):
         if reason:
             rejected.append(_reject(len(too_few) + k, members, reason))
         else:
@@ -231,7 +234,22 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     log.info("%s: %d elements %s from %d detections in %.1f s (fitting %.1f s, %.1f ms per element); "
              "%d candidates rejected: %s", seq, len(table), counts, len(detections), time.perf_counter() - start,
              fit_time, 1e3 * fit_time / max(len(rows), 1), len(rejected), reasons)
+    log.info("%s: %d elements fitted in %.1f s, by up to %d processes (at least %d elements each)", seq, len(work),
+             fit_time, workers, ELEMENTS_PER_PROCESS)
     return table, _rejected(sorted(rejected, key=lambda r: r["candidate"]))
+
+
+ELEMENTS_PER_PROCESS = 32  # a process takes about a second to start; 32 elements take 2-4 s to fit
+
+
+def fit_elements(work: list[tuple[list[Observation], Evidence]], params: MapParams,
+                 workers: int = 1) -> list[tuple[Fit | None, dict, str]]:
+    """:func:`_fit_element` of each (members, evidence), in order. The elements are independent:
+    with workers > 1 they are fitted in up to that many processes, at least
+    :data:`ELEMENTS_PER_PROCESS` each (:func:`xdmap.parallel.starmap`), and the results are the
+    same as in one process."""
+    workers = max(1, min(workers, len(work) // ELEMENTS_PER_PROCESS))
+    return parallel.starmap(_fit_element, [(members, ev, params) for members, ev in work], workers)
 
 
 def _fit_element(members: list[Observation], ev: Evidence, params: MapParams) -> tuple[Fit | None, dict, str]:

@@ -361,6 +361,7 @@ $defs:
           trim_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: The refit drops residuals beyond this many robust sigmas.}
           min_plane_points: {type: integer, minimum: 3, default: 15, description: A plate with this many points takes its facing from their plane.}
           max_radius_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "Largest cylinder radius (m); points and rays farther from the axis (a mast's arm) are not its own."}
+      threads: {type: integer, minimum: 1, maximum: 64, default: 2, description: "Processes that fit the elements of one sequence side by side (also the rule's threads; Snakemake lowers it to --cores). The map is the same for any count."}
       min_points: {type: integer, minimum: 3, default: 5, description: "Elements with fewer points are fitted from their outline rays alone (ray-only), when their views determine them."}
       min_ray_baseline_deg: {type: number, exclusiveMinimum: 0, default: 3.0, description: "A ray-only element needs two views whose lines of sight to it differ by this angle (deg, parallax)."}
       max_ray_sigma_m: {type: number, exclusiveMinimum: 0, default: 0.03, description: "A ray-only fit whose 1-sigma of x or y exceeds this is rejected: not determined (m)."}
