@@ -72,3 +72,12 @@ def test_every_rule_of_the_workflow_has_a_size_and_measured_jobs():
 def test_unknown_rule_is_an_error():
     with pytest.raises(KeyError, match="no size of rule 'nonsense'"):
         resources.mem_mb("nonsense", CONFIGS["ci"])
+
+
+def test_a_map_fitted_in_worker_processes_gets_their_memory():
+    config = load_config(REPO / "config" / "config.yaml")
+    config["mapping"]["threads"] = 1
+    one = resources.mem_mb("fit_map", config, "seq1")
+    config["mapping"]["threads"] = 4
+    assert resources.mem_mb("fit_map", config, "seq1") - one >= 4 * 256 - resources.MEM_STEP_MB
+    assert resources.workers_mb("render_labels", config) == 0.0

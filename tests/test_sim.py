@@ -165,3 +165,40 @@ def test_trigger_times_keep_every_sweep_inside_the_drive(ci_config):
     times = trigger_times(straight_trajectory(10.0, 3.0), rig)
     assert times[0] == pytest.approx(0.05) and times[-1] + 0.05 <= 3.0
     assert np.allclose(np.diff(times), 0.1)
+
+
+def test_camera_casts_against_the_moving_cars_only_where_their_boxes_project(ci_config):
+    """The rays cast again against the moving cars are those inside the boxes' projected
+    bounds: the hits equal a cast of every ray, with cars in view, beside the camera and
+    behind it."""
+    city = city_from_config("tiny", ci_config)
+    spec = ci_config["sequences"]["ci_a"]
+    trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
+    scene = Scene(city, MovingCars.from_city(city, exclude=set())[0])
+    rig = Rig.from_config(ci_config["sensors"])
+    rays = rig.camera.pixel_rays()
+    car_ids = set(scene.moving.ids.tolist())
+    seen = 0
+    for t in np.linspace(1.0, trajectory.duration - 1.0, 12):
+        T_wc = trajectory.poses(np.array([t]))[0] @ rig.T_vehicle_camera
+        dirs = rays @ T_wc[:3, :3].T
+        culled = scene.cast_at(T_wc[:3, 3], dirs, t, 300.0, 1, may_meet_cars=lambda meshes: sensors.pixels_of_boxes(
+            rig.camera, se3.inverse(T_wc), [v for _, v, _ in meshes]))
+        full = scene.cast_at(T_wc[:3, 3], dirs, t, 300.0, 1)
+        assert np.array_equal(culled.distance, full.distance) and np.array_equal(culled.object, full.object)
+        assert np.array_equal(culled.normal, full.normal)
+        seen += int(np.isin(full.object, list(car_ids)).sum())
+    assert seen > 100  # cars were in view
+
+
+def test_pixels_of_boxes_known_bounds():
+    camera = PinholeCamera.from_hfov(320, 120, 90.0)
+    box = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-0.5, 0.5) for z in (9.0, 11.0)])  # camera frame
+    mask = sensors.pixels_of_boxes(camera, np.eye(4), [box])
+    uv, _ = camera.project(box)
+    rows, cols = np.nonzero(mask)
+    assert cols.min() == np.floor(uv[:, 0].min()) - sensors.BOX_PAD_PX
+    assert cols.max() == np.ceil(uv[:, 0].max()) + sensors.BOX_PAD_PX
+    assert rows.min() == np.floor(uv[:, 1].min()) - sensors.BOX_PAD_PX
+    assert not sensors.pixels_of_boxes(camera, np.eye(4), [box * [1, 1, -1]]).any()  # behind the camera
+    assert sensors.pixels_of_boxes(camera, np.eye(4), [box - [0, 0, 10.0]]).all()  # across the image plane

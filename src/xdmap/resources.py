@@ -150,9 +150,10 @@ def _sizes(config: dict, rule: str, seq: str | None) -> tuple[float, float]:
 
 
 # rules whose jobs work in processes of their own: where the config sets how many, and the
-# memory of one (MB; a process that has imported the fitting code holds 170 MB, its share of the
-# elements comes on top). Snakemake's benchmarks, and SLURM, count the processes of a job together.
-WORKERS = {"fit_map": (("mapping", "threads"), 320)}
+# memory of one (MB; a fitting process of the default seq1 peaked at 178 MB, its share of a
+# larger map's elements comes on top). Snakemake's benchmarks, and SLURM, count a job's
+# processes together.
+WORKERS = {"fit_map": (("mapping", "threads"), 256)}
 
 
 def workers_mb(rule: str, config: dict) -> float:

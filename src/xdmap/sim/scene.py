@@ -217,30 +217,45 @@ class Scene:
     def _cars_near(self, xy: np.ndarray, t: float, radius: float) -> list[int]:
         return [k for k in range(len(self.moving.ids)) if np.linalg.norm(self.moving.state(k, t)[0] - xy) <= radius]
 
-    def cast_at(self, origin: np.ndarray, dirs: np.ndarray, t: float, max_range: float, nthreads: int = 0) -> Hits:
-        """Rays from one origin [3] along dirs [..., 3] at one instant (a global-shutter camera).
-        Moving cars in range are meshed at time t into a second Embree scene."""
-        rays = self._rays(origin, dirs)
-        hits = self._cast_static(rays, dirs.shape[:-1], nthreads)
-        near = self._cars_near(np.asarray(origin)[:2], t, max_range + 10.0)
-        if not near:
-            return hits
-        cars = o3d.t.geometry.RaycastingScene()
-        for k in near:
+    def car_meshes(self, origin_xy: np.ndarray, t: float, radius: float) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """(object id, world vertices [V,3], triangles) of the moving cars within radius of
+        origin_xy at time t."""
+        out = []
+        for k in self._cars_near(np.asarray(origin_xy)[:2], t, radius):
             xy, yaw = self.moving.state(k, t)
             length, width, height = self.moving.size[k]
             row = SimpleNamespace(shape="box", x=xy[0], y=xy[1], z=0.0, length=length, width=width, height=height,
                                   yaw=float(yaw))
-            v, tri = object_mesh(row, self.templates)
+            out.append((int(self.moving.ids[k]), *object_mesh(row, self.templates)))
+        return out
+
+    def cast_at(self, origin: np.ndarray, dirs: np.ndarray, t: float, max_range: float, nthreads: int = 0,
+                may_meet_cars=None) -> Hits:
+        """Rays from one origin [3] along dirs [..., 3] at one instant (a global-shutter camera).
+        Moving cars in range are meshed at time t into a second Embree scene. may_meet_cars: a
+        function of those meshes that gives the rays [...] bool that can meet one of them (a
+        superset; the others are not cast again), or None: every ray."""
+        rays = self._rays(origin, dirs)
+        hits = self._cast_static(rays, dirs.shape[:-1], nthreads)
+        meshes = self.car_meshes(origin, t, max_range + 10.0)
+        if not meshes:
+            return hits
+        cars = o3d.t.geometry.RaycastingScene()
+        for _, v, tri in meshes:
             cars.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(tri.astype(np.uint32)))
-        out = cars.cast_rays(rays, nthreads=nthreads)
-        d = out["t_hit"].numpy().reshape(hits.distance.shape)
-        nearer = d < hits.distance  # float32 against float64: compared exactly, as after a cast
-        owner = np.array([self.moving.ids[k] for k in near], dtype=np.int64)
-        geometry = out["geometry_ids"].numpy().reshape(d.shape)
-        hits.distance[nearer] = d[nearer]
-        hits.object[nearer] = owner[geometry[nearer].astype(np.int64)]
-        hits.normal[nearer] = out["primitive_normals"].numpy().reshape(d.shape + (3,))[nearer]
+        shape = hits.distance.shape
+        todo = np.flatnonzero(may_meet_cars(meshes)) if may_meet_cars is not None else np.arange(hits.distance.size)
+        if not len(todo):
+            return hits
+        subset = rays if len(todo) == hits.distance.size else o3d.core.Tensor(rays.numpy()[todo])
+        out = cars.cast_rays(subset, nthreads=nthreads)
+        d = out["t_hit"].numpy()
+        nearer = d < hits.distance.reshape(-1)[todo]  # float32 against float64: compared exactly, as after a cast
+        at = np.unravel_index(todo[nearer], shape)
+        owner = np.array([m[0] for m in meshes], dtype=np.int64)
+        hits.distance[at] = d[nearer]
+        hits.object[at] = owner[out["geometry_ids"].numpy()[nearer].astype(np.int64)]
+        hits.normal[at] = out["primitive_normals"].numpy()[nearer]
         return hits
 
     def cast_sweep(self, origins: np.ndarray, dirs: np.ndarray, times: np.ndarray, max_range: float,

@@ -88,7 +88,9 @@ def camera_image(scene: Scene, camera: PinholeCamera, rays_cam: np.ndarray, T_ve
     rays_cam: camera.pixel_rays(), passed in so that it is computed once per drive."""
     T_world_camera = trajectory.poses(np.array([t_trigger]))[0] @ T_vehicle_camera
     dirs = rays_cam @ T_world_camera[:3, :3].T
-    hits = scene.cast_at(T_world_camera[:3, 3], dirs, t_trigger, max_range, nthreads=nthreads)
+    hits = scene.cast_at(T_world_camera[:3, 3], dirs, t_trigger, max_range, nthreads=nthreads,
+                         may_meet_cars=lambda meshes: pixels_of_boxes(camera, se3.inverse(T_world_camera),
+                                                                      [v for _, v, _ in meshes]))
     hit = np.isfinite(hits.distance)
     # shading in float32: a paper-size image has 19 M channel values; the sky is computed for
     # the pixels that show it only
@@ -101,6 +103,30 @@ def camera_image(scene: Scene, camera: PinholeCamera, rays_cam: np.ndarray, T_ve
     np.rint(rgb, out=rgb)
     np.clip(rgb, 0, 255, out=rgb)
     return rgb.astype(np.uint8), np.where(hit, hits.object, 0).astype(np.uint16)
+
+
+BOX_PAD_PX = 2
+
+
+def pixels_of_boxes(camera: PinholeCamera, T_camera_world: np.ndarray, corners: list[np.ndarray]) -> np.ndarray:
+    """[H,W] bool: the pixels whose ray can meet one of the convex solids given by their corners
+    ([K,3] each, world frame). A solid wholly in front of the camera projects inside the
+    bounding box of its corners' pixels (grown by BOX_PAD_PX); one wholly behind it is seen by
+    no ray; one that crosses the image plane, and any solid when the lens distorts (lines do not
+    stay lines), may be seen by every ray."""
+    mask = np.zeros((camera.height, camera.width), bool)
+    for world in corners:
+        cam = se3.apply(T_camera_world, world)
+        if np.all(cam[:, 2] <= 0.0):
+            continue
+        if camera.has_distortion or np.any(cam[:, 2] <= 1e-6):
+            mask[:] = True
+            return mask
+        uv, _ = camera.project(cam)
+        u0, v0 = np.floor(uv.min(axis=0)).astype(int) - BOX_PAD_PX
+        u1, v1 = np.ceil(uv.max(axis=0)).astype(int) + BOX_PAD_PX
+        mask[max(v0, 0):max(v1 + 1, 0), max(u0, 0):max(u1 + 1, 0)] = True
+    return mask
 
 
 @dataclass(frozen=True)
