@@ -4,6 +4,7 @@ another kind, a wrong or missing column or array, a corrupt or missing file."""
 from __future__ import annotations
 
 import hashlib
+import zipfile
 
 import numpy as np
 import pandas as pd
@@ -110,8 +111,8 @@ def _labels(sequence="s1") -> artifacts.SequenceLabels:
     sem = np.zeros((2, 3, 4), np.uint8)
     sem[0, 1, 1] = 1
     return artifacts.SequenceLabels("xdmap_r50_f10_mc", sequence, np.array([3, 8]), sem, sem.astype(np.uint32),
-                                    sem, np.array([0, 2, 5]), np.arange(5, dtype=np.uint8),
-                                    np.zeros(5, np.uint32))
+                                    sem, np.array([0, 2, 5]), [np.arange(2, dtype=np.uint8), np.arange(2, 5, dtype=np.uint8)],
+                                    [np.zeros(2, np.uint32), np.zeros(3, np.uint32)])
 
 
 def test_labels_round_trip_with_their_variant_and_sequence(tmp_path):
@@ -129,7 +130,7 @@ def test_labels_round_trip_with_their_variant_and_sequence(tmp_path):
         artifacts.load_inputs(path)
     with pytest.raises(ValueError, match="arrays disagree"):
         artifacts.SequenceLabels("v", "s", np.array([1]), *[np.zeros((2, 3, 4), np.uint8)] * 3, np.array([0, 1]),
-                                 np.zeros(1, np.uint8), np.zeros(1, np.uint32))
+                                 [np.zeros(1, np.uint8)], [np.zeros(1, np.uint32)])
 
 
 def test_an_archive_with_a_wrong_array_is_refused(tmp_path):
@@ -139,15 +140,98 @@ def test_an_archive_with_a_wrong_array_is_refused(tmp_path):
     artifacts.save_labels(path, _labels())
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
-    io.save_npz(path, **{**arrays, "semantic": arrays["semantic"].astype(np.int64)})
-    with pytest.raises(ArtifactError, match="field 'semantic': expected uint8 with 3 dimension"):
+    assert sorted(arrays)[:3] == ["_artifact", "frames", "instance/000000"]  # one member per frame
+    io.save_npz(path, **{**arrays, "semantic/000001": arrays["semantic/000001"].astype(np.int64)})
+    loaded = artifacts.load_labels(path)  # a frame is checked when it is read
+    assert loaded.semantic[0][1, 1] == 1
+    with pytest.raises(ArtifactError, match=r"field 'semantic/000001': expected uint8 of shape \(3, 4\), found int64"):
+        loaded.semantic[1]
+    io.save_npz(path, **{**arrays, "point_instance/000001": np.zeros(4, np.uint32)})
+    with pytest.raises(ArtifactError, match=r"field 'point_instance/000001': expected uint32 of shape \(3,\)"):
+        artifacts.load_labels(path).points(1)
+    io.save_npz(path, **{k: v for k, v in arrays.items() if k != "semantic_undilated/000001"})
+    with pytest.raises(ArtifactError, match="field 'semantic_undilated/000001': expected frame 1's uint8 array.*no such"):
         artifacts.load_labels(path)
     io.save_npz(path, **{k: v for k, v in arrays.items() if k != "point_offsets"})
     with pytest.raises(ArtifactError, match="field 'point_offsets': expected a int64 array.*no such array"):
         artifacts.load_labels(path)
+    io.save_npz(path, **{**arrays, "point_offsets": np.array([0, 3, 2])})
+    with pytest.raises(ArtifactError, match="field 'point_offsets': expected 3 non-decreasing offsets"):
+        artifacts.load_labels(path)
     path.write_bytes(b"PK garbage")
     with pytest.raises(ArtifactError, match="field 'file': expected a readable NPZ labels archive"):
         artifacts.load_labels(path)
+
+
+def test_a_corrupt_frame_is_named_when_it_is_read(tmp_path):
+    path = tmp_path / "labels.npz"
+    artifacts.save_labels(path, _labels())
+    with zipfile.ZipFile(path) as zf:
+        info = zf.getinfo("semantic/000001.npy")
+    data = bytearray(path.read_bytes())
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra)  # the local header, then the data
+    data[start:start + info.compress_size] = bytes(info.compress_size)  # zeros: not a deflate stream
+    path.write_bytes(bytes(data))
+    loaded = artifacts.load_labels(path)
+    assert loaded.semantic[0].shape == (3, 4)
+    with pytest.raises(ArtifactError, match="labels.npz: field 'semantic/000001': expected a readable uint8 array"):
+        loaded.semantic[1]
+
+
+def test_labels_and_inputs_stream_to_the_same_bytes_as_in_memory(tmp_path):
+    """write_labels takes frames one at a time from a generator (a render streams them); the
+    archive equals save_labels' of the same labels held in memory, and a loaded one is read
+    frame by frame (FrameStack) with the same values."""
+    labels = _labels()
+    streamed = tmp_path / "streamed.npz"
+    n = artifacts.write_labels(streamed, labels.variant, labels.sequence, (3, 4),
+                               ((f, labels.frame_labels(k)) for k, f in enumerate(labels.frames)))
+    artifacts.save_labels(tmp_path / "memory.npz", labels)
+    assert n == 2 and _md5(streamed) == _md5(tmp_path / "memory.npz")
+    loaded = artifacts.load_labels(streamed)
+    assert isinstance(loaded.semantic, artifacts.FrameStack) and loaded.semantic.shape == (2, 3, 4)
+    assert all(np.array_equal(a, b) for a, b in zip(loaded.semantic, labels.semantic))
+    assert loaded.point_counts.tolist() == [2, 3] and loaded.points(0)[0].tolist() == [0, 1]
+    with pytest.raises(IndexError):
+        loaded.semantic[2]
+    bad = artifacts.FrameLabels(*(np.asarray(getattr(labels.frame_labels(0), n)) for n in
+                                  ("semantic", "instance", "semantic_undilated", "point_semantic")),
+                                np.zeros(2, np.int64))
+    with pytest.raises(ValueError, match="point_instance is int64 of shape \\(2,\\) \\(expected uint32"):
+        artifacts.write_labels(tmp_path / "bad.npz", "v", "s", (3, 4), [(0, bad)])
+    assert not (tmp_path / "bad.npz").exists() and not list(tmp_path.glob(".bad.npz*"))
+
+    ch = np.arange(2 * 5 * 3 * 4).reshape(2, 5, 3, 4).astype(np.float16)
+    valid = ch[:, 0] > 10
+    inputs = artifacts.NetworkInputs.from_frames("s1", True, (5, 3, 4), [(4, ch[0], valid[0]), (9, ch[1], valid[1])])
+    path = tmp_path / "inputs.npz"
+    artifacts.save_inputs(path, inputs)
+    again = artifacts.load_inputs(path, sequence="s1", mc="mc")
+    assert again.frames.tolist() == [4, 9] and again.channels.shape == (2, 5, 3, 4) and again.valid.shape == (2, 3, 4)
+    assert np.array_equal(again.channels[1], ch[1]) and np.array_equal(again.valid[0], valid[0])
+    with pytest.raises(ValueError, match="valid is float16"):
+        artifacts.write_inputs(tmp_path / "bad.npz", "s1", True, (5, 3, 4), [(4, ch[0], ch[0, 0])])
+
+
+def test_loaded_frames_are_read_one_at_a_time(tmp_path):
+    """Peak memory of reading a loaded archive frame by frame is one frame's, not the sequence's."""
+    import tracemalloc
+
+    H, W, F = 64, 512, 40
+    rng = np.random.default_rng(0)
+    frame = artifacts.FrameLabels(rng.integers(0, 4, (H, W), dtype=np.uint8), np.zeros((H, W), np.uint32),
+                                  np.zeros((H, W), np.uint8), np.zeros(H * W, np.uint8), np.zeros(H * W, np.uint32))
+    path = tmp_path / "labels.npz"
+    artifacts.write_labels(path, "v", "s", (H, W), ((f, frame) for f in range(F)))
+    per_frame = 6 * H * W + 5 * H * W
+    tracemalloc.start()
+    loaded = artifacts.load_labels(path)
+    total = sum(int(loaded.semantic[k].sum()) + len(loaded.points(k)[1]) + int(loaded.instance[k].max())
+                for k in range(F))
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert total == F * (int(frame.semantic.sum()) + H * W)
+    assert peak < 4 * per_frame < F * per_frame / 8  # a few frames' worth at most
 
 
 def test_records_round_trip_and_name_a_missing_field(tmp_path):

@@ -43,7 +43,7 @@ def _render(drive: RawDrive, track: PoseTrack, table: pd.DataFrame, frames: np.n
         psem.append(out.point_semantic), pinst.append(out.point_instance)
         offsets.append(offsets[-1] + len(out.point_semantic))
     return SequenceLabels(VARIANT, drive.meta.sequence, frames.astype(np.int64), np.stack(sem), np.stack(inst),
-                          np.stack(sem0), np.array(offsets, np.int64), np.concatenate(psem), np.concatenate(pinst))
+                          np.stack(sem0), np.array(offsets, np.int64), psem, pinst)
 
 
 @pytest.fixture(scope="module")

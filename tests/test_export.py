@@ -39,7 +39,7 @@ def _rendered(drive) -> SequenceLabels:
     psem[n[0] + 1], pinst[n[0] + 1] = labels.TRAFFIC_LIGHT, 300
     psem[n[0] + 10: n[0] + 40] = labels.IGNORE  # outside a baseline's camera view
     return SequenceLabels("b1_r50_f10_mc", "ci_a", frames.astype(np.int64), sem, inst, sem.copy(),
-                          np.array([0, n[0], n[0] + n[1]], np.int64), psem, pinst)
+                          np.array([0, n[0], n[0] + n[1]], np.int64), np.split(psem, [n[0]]), np.split(pinst, [n[0]]))
 
 
 class SemanticKittiApiReader:
@@ -97,7 +97,7 @@ def test_semantickitti_label_map_reads_as_semantic_kitti_api_and_cylinder3d_read
     assert trained == [1, 2, 3, 4]
     assert all(data["learning_map"][data["learning_map_inv"][c]] == c for c in range(5))  # the maps are inverses
     assert set(data["color_map"]) == set(data["labels"]) == set(data["content"]) == set(labels.CLASSES)
-    assert data["content"][labels.IGNORE] == pytest.approx(30 / len(rendered.point_semantic))
+    assert data["content"][labels.IGNORE] == pytest.approx(30 / rendered.point_offsets[-1])
 
 
 def test_the_old_label_map_would_have_broken_the_api():

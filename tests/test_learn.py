@@ -109,7 +109,7 @@ def test_channel_statistics_are_over_valid_pixels_of_the_training_frames_only():
 def test_training_frames_are_the_rendered_train_frames_and_sets_check_their_parts():
     sem = np.zeros((3, 2, 3), np.uint8)
     lab = SequenceLabels("xdmap_r50_f10_mc", "s", np.array([0, 5, 9]), sem, sem.astype(np.uint32), sem,
-                         np.zeros(4, np.int64), np.zeros(0, np.uint8), np.zeros(0, np.uint32))
+                         np.zeros(4, np.int64), [np.zeros(0, np.uint8)] * 3, [np.zeros(0, np.uint32)] * 3)
     split = pd.DataFrame({"frame": [0, 5, 9, 10], "split": ["train", "buffer", "train", "train"],
                           "evaluate": [False] * 4})
     assert training_frames(lab, split).tolist() == [0, 9]

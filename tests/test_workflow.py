@@ -275,13 +275,14 @@ def test_labels_of_every_variant_and_their_quality(run):
         rendered = artifacts.load_labels(run / "results" / "labels" / name / "ci_b" / "labels.npz", variant=name)
         assert rendered.frames.tolist() == frames_used(split, 10.0, Variant.parse(name).rate_hz)
         assert rendered.semantic.shape == (len(rendered.frames), 16, 256)
-        assert set(np.unique(rendered.semantic)) <= {0, 1, 2, 3, 255}
+        semantic = np.stack(list(rendered.semantic))  # read frame by frame (labels.npz holds one member each)
+        assert set(np.unique(semantic)) <= {0, 1, 2, 3, 255}
         assert rendered.point_offsets[-1] == sum(len(raw.scan(int(f))) for f in rendered.frames)
         if name.startswith("b2"):
-            assert (rendered.semantic[:, :, rear] == 255).all()  # outside the camera's view
+            assert (semantic[:, :, rear] == 255).all()  # outside the camera's view
         else:
-            assert not (rendered.semantic == 255).any()  # XD-MAP labels all around
-            assert (rendered.semantic[:, :, rear] > 0).any()  # also where the camera never looked
+            assert not (semantic == 255).any()  # XD-MAP labels all around
+            assert (semantic[:, :, rear] > 0).any()  # also where the camera never looked
     export = run / "results" / "exports" / "xdmap_r50_f10_mc" / "ci_b"
     assert sorted(p.name for p in export.iterdir() if not p.name.startswith(".")) == ["coco_panoptic", "semantickitti"]
     rendered = artifacts.load_labels(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_b" / "labels.npz")
@@ -292,7 +293,8 @@ def test_labels_of_every_variant_and_their_quality(run):
     for mc in ("mc", "nomc"):
         inputs = artifacts.load_inputs(run / "results" / "inputs" / mc / "ci_b" / "inputs.npz", sequence="ci_b", mc=mc)
         assert inputs.channels.shape == (len(inputs.frames), 5, 16, 256) and inputs.motion_compensation == (mc == "mc")
-        assert inputs.valid.any() and (inputs.channels[:, 0][inputs.valid] > 0).all()
+        valid, channels = np.stack(list(inputs.valid)), np.stack(list(inputs.channels))
+        assert valid.any() and (channels[:, 0][valid] > 0).all()
     table = pd.read_csv(run / "results" / "tables" / "label_quality.csv")
     assert set(table["variant"]) == set(variants) and set(table["sequence"]) == {"ci_a", "ci_b", "all"}
     pooled = table[table["sequence"] == "all"].set_index("variant")

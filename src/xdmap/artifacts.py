@@ -23,9 +23,9 @@ and what was found. Aggregating rules pair their inputs by that recorded identit
 | {seq}/map_rejected.parquet            | REJECTED.save              | REJECTED.load              |
 | {seq}/map_quality_{counts,errors}.parquet | MAP_COUNTS.save, MAP_ERRORS.save | MAP_COUNTS.load, MAP_ERRORS.load |
 | {seq}/reprojection.parquet            | REPROJECTION.save          | REPROJECTION.load          |
-| labels/{variant}/{seq}/labels.npz     | save_labels                | load_labels                |
+| labels/{variant}/{seq}/labels.npz     | write_labels (save_labels) | load_labels                |
 | labels/{variant}/{seq}/quality.json   | save_label_quality         | load_label_quality         |
-| inputs/{mc}/{seq}/inputs.npz          | save_inputs                | load_inputs                |
+| inputs/{mc}/{seq}/inputs.npz          | write_inputs (save_inputs) | load_inputs                |
 | models/{task}/{variant}/seed{k}/model.pt | save_model              | load_model                 |
 | metrics/{task}/{variant}.json         | save_model_metrics         | load_model_metrics         |
 | tables/*.csv, *.md, *.tex             | save_table, save_table_tex | (people, pandas)           |
@@ -41,6 +41,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import operator
+import zipfile
+import zlib
 from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
@@ -444,69 +447,182 @@ def load_label_quality(path: str | Path) -> tuple[dict[str, str], LabelQuality]:
 
 
 # --------------------------------------------------------------------------------------- NPZ arrays
+# labels.npz and inputs.npz hold one member per frame and array ("semantic/000012": the 13th
+# frame's semantic image) beside the sequence-level arrays, so that a writer streams frame by
+# frame and a reader inflates only the frames it asks for: neither holds the sequence.
 
-def _save_arrays(path: str | Path, identity: dict, arrays: dict[str, np.ndarray]) -> None:
-    io.save_npz(path, **arrays, **{_NPZ_META: np.array([json.dumps(identity, sort_keys=True)])})
+def _member(name: str, k: int) -> str:
+    return f"{name}/{k:06d}"
 
 
-def _load_arrays(path: str | Path, kind: str, keys: tuple[str, ...], spec: dict[str, tuple[str, int]],
-                 expect: dict) -> tuple[dict[str, str], dict[str, np.ndarray]]:
+class FrameStack:
+    """One per-frame array of an archive, read a frame at a time: ``stack[k]`` is the k-th
+    frame's array, checked for its dtype and its shape (``frame_shape``) or length (``lengths``,
+    for points). Iterates in frame order; ``shape`` is (frames, *frame_shape) as for a stacked array."""
+
+    def __init__(self, archive: io.NpzMembers, name: str, dtype: str, count: int,
+                 frame_shape: tuple[int, ...] | None = None, lengths: np.ndarray | None = None):
+        self.archive, self.name, self.dtype, self.count = archive, name, np.dtype(dtype), count
+        self.frame_shape, self.lengths = frame_shape, lengths
+        for k in range(count):
+            if _member(name, k) not in archive.names:
+                raise ArtifactError(archive.path, _member(name, k), f"frame {k}'s {dtype} array", "no such array")
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        if self.frame_shape is None:
+            raise AttributeError(f"{self.name}: frames of points have no common shape")
+        return (self.count, *self.frame_shape)
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self):
+        return (self[k] for k in range(self.count))
+
+    def __getitem__(self, k: int) -> np.ndarray:
+        k = operator.index(k)
+        if not 0 <= k < self.count:
+            raise IndexError(f"{self.archive.path}: frame {k} of {self.count}")
+        name = _member(self.name, k)
+        want = self.frame_shape if self.frame_shape is not None else (int(self.lengths[k]),)
+        try:
+            a = self.archive.read(name)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+            raise ArtifactError(self.archive.path, name, f"a readable {self.dtype} array", repr(err)) from err
+        if a.dtype != self.dtype or a.shape != tuple(want):
+            raise ArtifactError(self.archive.path, name, f"{self.dtype} of shape {tuple(want)}",
+                                f"{a.dtype} of shape {a.shape}")
+        return a
+
+
+def _frame_array(what: str, name: str, a, dtype: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A frame's array as written: exactly the dtype and shape asked (no silent cast)."""
+    a = np.asarray(a)
+    if a.dtype != np.dtype(dtype) or a.shape != tuple(shape):
+        raise ValueError(f"{what}: {name} is {a.dtype} of shape {a.shape} (expected {dtype} of shape {tuple(shape)})")
+    return a
+
+
+def _write_frames(path: str | Path, identity: dict, frames: Iterable[tuple[int, dict[str, np.ndarray]]],
+                  spec: dict[str, tuple[str, tuple[int, ...] | None]], lengths: str | None = None) -> int:
+    """Stream (frame, {name: array}) pairs into an archive; spec: name -> (dtype, frame shape,
+    or None for points, whose lengths agree and are recorded as ``point_offsets`` when
+    ``lengths`` names one of them). Returns the frame count."""
+    what = f"{identity['artifact']} {path}"
+    numbers, offsets = [], [0]
+    with io.npz_writer(path) as add:
+        for k, (frame, arrays) in enumerate(frames):
+            n = None if lengths is None else len(arrays[lengths])
+            for name, (dtype, shape) in spec.items():
+                add(_member(name, k), _frame_array(f"{what} frame {frame}", name, arrays[name], dtype,
+                                                   shape if shape is not None else (n,)))
+            numbers.append(int(frame))
+            offsets.append(offsets[-1] + (n or 0))
+        add("frames", np.array(numbers, np.int64))
+        if lengths is not None:
+            add("point_offsets", np.array(offsets, np.int64))
+        add(_NPZ_META, np.array([json.dumps(identity, sort_keys=True)]))
+    return len(numbers)
+
+
+def _open_frames(path: str | Path, kind: str, keys: tuple[str, ...], expect: dict,
+                 small: dict[str, tuple[str, int]]) -> tuple[dict, dict, io.NpzMembers, dict[str, np.ndarray]]:
+    """(the identity keys with image_shape, the whole record, the archive, its sequence-level
+    arrays) after checking the kind, the identity asked for and each sequence-level array's
+    dtype and dimensions."""
     regular_file(path, f"a {kind} archive (.npz)")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as err:
-        raise ArtifactError(path, "file", f"a readable NPZ {kind} archive", str(err)) from err
-    try:
-        identity = json.loads(str(arrays.pop(_NPZ_META).reshape(-1)[0])) if _NPZ_META in arrays else {}
-    except (json.JSONDecodeError, IndexError) as err:
-        raise ArtifactError(path, _NPZ_META, "a JSON xdmap record", str(err)) from err
+        archive = io.NpzMembers(path)
+        record = archive.read(_NPZ_META) if _NPZ_META in archive.names else None
+        identity = json.loads(str(record.reshape(-1)[0])) if record is not None else {}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, IndexError) as err:
+        raise ArtifactError(path, "file", f"a readable NPZ {kind} archive", repr(err)) from err
     keyed = _check_keys(path, kind, keys, identity, expect)
-    for name, (dtype, ndim) in spec.items():
-        if name not in arrays:
+    shape = identity.get("image_shape")
+    if not (isinstance(shape, list) and len(shape) == 2 and all(isinstance(v, int) and v > 0 for v in shape)):
+        raise ArtifactError(path, "image_shape", "[rows, columns] of positive integers", repr(shape))
+    arrays = {}
+    for name, (dtype, ndim) in small.items():
+        if name not in archive.names:
             raise ArtifactError(path, name, f"a {dtype} array with {ndim} dimension(s)", "no such array")
-        a = arrays[name]
+        try:
+            a = archive.read(name)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+            raise ArtifactError(path, name, f"a readable {dtype} array", repr(err)) from err
         if a.dtype != np.dtype(dtype) or a.ndim != ndim:
             raise ArtifactError(path, name, f"{dtype} with {ndim} dimension(s)", f"{a.dtype} of shape {a.shape}")
-    return keyed, arrays
+        arrays[name] = a
+    return {**keyed, "image_shape": tuple(shape)}, identity, archive, arrays
+
+
+@dataclass(frozen=True, eq=False)
+class FrameLabels:
+    """One rendered frame's labels: semantic [H,W] uint8, instance [H,W] uint32,
+    semantic_undilated [H,W] uint8, and per point of the raw scan, in its order,
+    point_semantic [N] uint8 and point_instance [N] uint32."""
+
+    semantic: np.ndarray
+    instance: np.ndarray
+    semantic_undilated: np.ndarray
+    point_semantic: np.ndarray
+    point_instance: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
 class SequenceLabels:
-    """One variant's labels of one sequence (labels.npz), F rendered frames of H x W, P points:
+    """One variant's labels of one sequence (labels.npz), F rendered frames of H x W:
 
     frames              [F] int64
-    semantic            [F,H,W] uint8   range-image labels (255: ignore, outside the camera view)
-    instance            [F,H,W] uint32  element id (XD-MAP) or detection id + 1 (baselines), 0 = none
-    semantic_undilated  [F,H,W] uint8   XD-MAP without the dilation (zeros for baselines)
-    point_offsets       [F+1] int64     frame k's points are point_*[offsets[k]:offsets[k+1]]
-    point_semantic      [P] uint8, point_instance [P] uint32: per point of the raw scan, in its order
+    semantic            [F][H,W] uint8   range-image labels (255: ignore, outside the camera view)
+    instance            [F][H,W] uint32  element id (XD-MAP) or detection id + 1 (baselines), 0 = none
+    semantic_undilated  [F][H,W] uint8   XD-MAP without the dilation (zeros for baselines)
+    point_offsets       [F+1] int64      frame k has point_offsets[k+1] - point_offsets[k] points
+    point_semantic      [F][N_k] uint8, point_instance [F][N_k] uint32: per point of the raw scan, in its order
+
+    Indexed by frame position: a stacked array or list in memory, a :class:`FrameStack` when
+    loaded (each frame read when asked for).
     """
 
     variant: str
     sequence: str
     frames: np.ndarray
-    semantic: np.ndarray
-    instance: np.ndarray
-    semantic_undilated: np.ndarray
+    semantic: Any
+    instance: Any
+    semantic_undilated: Any
     point_offsets: np.ndarray
-    point_semantic: np.ndarray
-    point_instance: np.ndarray
+    point_semantic: Any
+    point_instance: Any
 
     def __post_init__(self):
         F = len(self.frames)
-        shapes = {self.semantic.shape, self.instance.shape, self.semantic_undilated.shape}
+        shapes = {tuple(self.semantic.shape), tuple(self.instance.shape), tuple(self.semantic_undilated.shape)}
         if len(shapes) != 1 or self.semantic.shape[0] != F or len(self.point_offsets) != F + 1:
             raise ValueError(f"labels {self.variant} {self.sequence}: arrays disagree: {F} frames, images "
                              f"{sorted(shapes)}, {len(self.point_offsets)} offsets (expected F, [F,H,W] and F + 1)")
-        if self.point_offsets[-1] != len(self.point_semantic) or len(self.point_semantic) != len(self.point_instance):
-            raise ValueError(f"labels {self.variant} {self.sequence}: {self.point_offsets[-1]} points by the offsets, "
-                             f"{len(self.point_semantic)} semantic and {len(self.point_instance)} instance labels")
+        if len(self.point_semantic) != F or len(self.point_instance) != F:
+            raise ValueError(f"labels {self.variant} {self.sequence}: {len(self.point_semantic)} and "
+                             f"{len(self.point_instance)} frames of point labels for {F} frames")
+        if not isinstance(self.point_semantic, FrameStack):  # in memory: check every frame now
+            counts = [len(p) for p in self.point_semantic]
+            if counts != [len(p) for p in self.point_instance] or counts != np.diff(self.point_offsets).tolist():
+                raise ValueError(f"labels {self.variant} {self.sequence}: point labels per frame disagree with the "
+                                 f"offsets ({np.diff(self.point_offsets).tolist()[:5]}...)")
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        return tuple(self.semantic.shape[1:])
+
+    @property
+    def point_counts(self) -> np.ndarray:
+        return np.diff(self.point_offsets)
 
     def points(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(semantic [N], instance [N]) of the k-th rendered frame's points."""
-        lo, hi = self.point_offsets[k], self.point_offsets[k + 1]
-        return self.point_semantic[lo:hi], self.point_instance[lo:hi]
+        return self.point_semantic[k], self.point_instance[k]
+
+    def frame_labels(self, k: int) -> FrameLabels:
+        return FrameLabels(self.semantic[k], self.instance[k], self.semantic_undilated[k], *self.points(k))
 
     def index(self, frame: int) -> int:
         """Position of a frame among the rendered ones."""
@@ -515,21 +631,61 @@ class SequenceLabels:
             raise KeyError(f"labels {self.variant} {self.sequence}: frame {frame} was not rendered")
         return int(hits[0])
 
+    @staticmethod
+    def from_frames(variant: str, sequence: str, image_shape: tuple[int, int],
+                    rendered: Iterable[tuple[int, FrameLabels]]) -> "SequenceLabels":
+        """In memory, from (frame, labels) pairs in order (small sequences; files stream: write_labels)."""
+        frames, parts = [], []
+        for frame, labels in rendered:
+            frames.append(int(frame))
+            parts.append(labels)
+        H, W = image_shape
 
-_LABEL_ARRAYS = {"frames": ("int64", 1), "semantic": ("uint8", 3), "instance": ("uint32", 3),
-                 "semantic_undilated": ("uint8", 3), "point_offsets": ("int64", 1), "point_semantic": ("uint8", 1),
-                 "point_instance": ("uint32", 1)}
+        def stack(name: str, dtype: str) -> np.ndarray:
+            return np.array([getattr(p, name) for p in parts], dtype).reshape(len(parts), H, W)
+
+        return SequenceLabels(variant, sequence, np.array(frames, np.int64), stack("semantic", "uint8"),
+                              stack("instance", "uint32"), stack("semantic_undilated", "uint8"),
+                              np.cumsum([0] + [len(p.point_semantic) for p in parts]).astype(np.int64),
+                              [np.asarray(p.point_semantic, np.uint8) for p in parts],
+                              [np.asarray(p.point_instance, np.uint32) for p in parts])
+
+
+def _label_spec(image_shape: tuple[int, int]) -> dict[str, tuple[str, tuple[int, ...] | None]]:
+    return {"semantic": ("uint8", image_shape), "instance": ("uint32", image_shape),
+            "semantic_undilated": ("uint8", image_shape), "point_semantic": ("uint8", None),
+            "point_instance": ("uint32", None)}
+
+
+def write_labels(path: str | Path, variant: str, sequence: str, image_shape: tuple[int, int],
+                 rendered: Iterable[tuple[int, FrameLabels]]) -> int:
+    """labels.npz from (frame, labels) pairs, streamed: one frame in memory at a time. Each array
+    must have the dtype and shape of :class:`SequenceLabels` (ValueError naming it otherwise,
+    and no file is left). Returns the frame count."""
+    shape = tuple(int(v) for v in image_shape)
+    identity = {"artifact": "labels", "variant": variant, "sequence": sequence, "image_shape": list(shape)}
+    names = [field.name for field in dataclasses.fields(FrameLabels)]
+    return _write_frames(path, identity, ((f, {n: getattr(lab, n) for n in names}) for f, lab in rendered),
+                         _label_spec(shape), lengths="point_semantic")
 
 
 def save_labels(path: str | Path, labels: SequenceLabels) -> None:
-    _save_arrays(path, {"artifact": "labels", "variant": labels.variant, "sequence": labels.sequence},
-                 {name: getattr(labels, name) for name in _LABEL_ARRAYS})
+    write_labels(path, labels.variant, labels.sequence, labels.image_shape,
+                 ((f, labels.frame_labels(k)) for k, f in enumerate(labels.frames)))
 
 
 def load_labels(path: str | Path, **expect: str) -> SequenceLabels:
-    keys, arrays = _load_arrays(path, "labels", ("variant", "sequence"), _LABEL_ARRAYS, expect)
+    """The labels with their frame and point counts checked; each frame is read when indexed."""
+    keys, _, archive, small = _open_frames(path, "labels", ("variant", "sequence"), expect,
+                                           {"frames": ("int64", 1), "point_offsets": ("int64", 1)})
+    F, offsets = len(small["frames"]), small["point_offsets"]
+    if len(offsets) != F + 1 or offsets[0] != 0 or (np.diff(offsets) < 0).any():
+        raise ArtifactError(path, "point_offsets", f"{F + 1} non-decreasing offsets from 0", f"{len(offsets)} offsets")
+    stacks = {name: FrameStack(archive, name, dtype, F, frame_shape=shape,
+                               lengths=np.diff(offsets) if shape is None else None)
+              for name, (dtype, shape) in _label_spec(keys["image_shape"]).items()}
     try:
-        return SequenceLabels(**keys, **{name: arrays[name] for name in _LABEL_ARRAYS})
+        return SequenceLabels(keys["variant"], keys["sequence"], small["frames"], point_offsets=offsets, **stacks)
     except ValueError as err:
         raise ArtifactError(path, "arrays", "consistent frame and point counts", str(err)) from err
 
@@ -539,37 +695,65 @@ class NetworkInputs:
     """Range-image inputs of a LiDAR network for F frames of one sequence (inputs.npz):
 
     frames    [F] int64
-    channels  [F,C,H,W] float16  range, x, y, z (m, LiDAR frame), intensity; 0 where no return
-    valid     [F,H,W] bool       pixels that hold a return
-    Deskewed to the trigger pose (motion_compensation) or as measured.
+    channels  [F][C,H,W] float16  range, x, y, z (m, LiDAR frame), intensity; 0 where no return
+    valid     [F][H,W] bool       pixels that hold a return
+    Deskewed to the trigger pose (motion_compensation) or as measured. Indexed by frame
+    position: stacked arrays in memory, :class:`FrameStack` when loaded.
     """
 
     sequence: str
     motion_compensation: bool
     frames: np.ndarray
-    channels: np.ndarray
-    valid: np.ndarray
+    channels: Any
+    valid: Any
 
     def __post_init__(self):
         F = len(self.frames)
-        if self.channels.shape[0] != F or self.valid.shape != (F, *self.channels.shape[2:]):
+        if self.channels.shape[0] != F or tuple(self.valid.shape) != (F, *self.channels.shape[2:]):
             raise ValueError(f"inputs {self.sequence}: {F} frames, channels {self.channels.shape}, valid "
                              f"{self.valid.shape} (expected [F,C,H,W] and [F,H,W])")
 
+    @staticmethod
+    def from_frames(sequence: str, motion_compensation: bool, channel_shape: tuple[int, int, int],
+                    frames: Iterable[tuple[int, np.ndarray, np.ndarray]]) -> "NetworkInputs":
+        """In memory, from (frame, channels [C,H,W] float16, valid [H,W] bool) in order."""
+        numbers, chans, valid = [], [], []
+        for frame, c, v in frames:
+            numbers.append(int(frame))
+            chans.append(_frame_array(f"inputs {sequence} frame {frame}", "channels", c, "float16", channel_shape))
+            valid.append(_frame_array(f"inputs {sequence} frame {frame}", "valid", v, "bool", channel_shape[1:]))
+        return NetworkInputs(sequence, motion_compensation, np.array(numbers, np.int64),
+                             np.array(chans, np.float16).reshape(len(chans), *channel_shape),
+                             np.array(valid, bool).reshape(len(valid), *channel_shape[1:]))
 
-_INPUT_ARRAYS = {"frames": ("int64", 1), "channels": ("float16", 4), "valid": ("bool", 3)}
+
+def write_inputs(path: str | Path, sequence: str, motion_compensation: bool, channel_shape: tuple[int, int, int],
+                 frames: Iterable[tuple[int, np.ndarray, np.ndarray]]) -> int:
+    """inputs.npz from (frame, channels [C,H,W] float16, valid [H,W] bool), streamed one frame at
+    a time (ValueError naming a wrong array, and no file left). Returns the frame count."""
+    C, H, W = (int(v) for v in channel_shape)
+    identity = {"artifact": "inputs", "sequence": sequence, "mc": "mc" if motion_compensation else "nomc",
+                "image_shape": [H, W], "channels": C}
+    spec = {"channels": ("float16", (C, H, W)), "valid": ("bool", (H, W))}
+    return _write_frames(path, identity, ((f, {"channels": c, "valid": v}) for f, c, v in frames), spec)
 
 
 def save_inputs(path: str | Path, inputs: NetworkInputs) -> None:
-    _save_arrays(path, {"artifact": "inputs", "sequence": inputs.sequence,
-                        "mc": "mc" if inputs.motion_compensation else "nomc"},
-                 {name: getattr(inputs, name) for name in _INPUT_ARRAYS})
+    write_inputs(path, inputs.sequence, inputs.motion_compensation, inputs.channels.shape[1:],
+                 ((f, inputs.channels[k], inputs.valid[k]) for k, f in enumerate(inputs.frames)))
 
 
 def load_inputs(path: str | Path, **expect: str) -> NetworkInputs:
-    keys, arrays = _load_arrays(path, "inputs", ("sequence", "mc"), _INPUT_ARRAYS, expect)
+    """The inputs with their frame count checked; each frame is read when indexed."""
+    keys, record, archive, small = _open_frames(path, "inputs", ("sequence", "mc"), expect, {"frames": ("int64", 1)})
+    C = record.get("channels")
+    if not (isinstance(C, int) and C > 0):
+        raise ArtifactError(path, "channels", "the number of input channels (a positive integer)", repr(C))
+    F, (H, W) = len(small["frames"]), keys["image_shape"]
     try:
-        return NetworkInputs(keys["sequence"], keys["mc"] == "mc", **{name: arrays[name] for name in _INPUT_ARRAYS})
+        return NetworkInputs(keys["sequence"], keys["mc"] == "mc", small["frames"],
+                             FrameStack(archive, "channels", "float16", F, frame_shape=(C, H, W)),
+                             FrameStack(archive, "valid", "bool", F, frame_shape=(H, W)))
     except ValueError as err:
         raise ArtifactError(path, "arrays", "consistent frame counts and image sizes", str(err)) from err
 

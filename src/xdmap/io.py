@@ -24,7 +24,7 @@ import socket
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import cv2
 import numpy as np
@@ -127,16 +127,58 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
             shutil.rmtree(tmp)
 
 
-def save_npz(path: str | Path, **arrays: np.ndarray) -> None:
-    """Compressed NPZ with fixed zip timestamps (byte-identical for identical arrays)."""
+@contextlib.contextmanager
+def npz_writer(path: str | Path) -> Iterator[Callable[[str, np.ndarray], None]]:
+    """Stream arrays one at a time into a compressed NPZ: yields ``add(name, array)``. Fixed zip
+    timestamps (the same arrays in the same order give the same bytes); the file appears under
+    its name only when the block ends without error. Memory holds one array, not the archive."""
     with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name in sorted(arrays):
+        added: set[str] = set()
+
+        def add(name: str, array: np.ndarray) -> None:
+            if name in added:
+                raise ValueError(f"{path}: array {name!r} written twice")
+            added.add(name)
             buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            np.lib.format.write_array(buf, np.ascontiguousarray(array), allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
             zf.writestr(info, buf.getvalue())
+
+        yield add
+
+
+def save_npz(path: str | Path, **arrays: np.ndarray) -> None:
+    """Compressed NPZ with fixed zip timestamps (byte-identical for identical arrays)."""
+    with npz_writer(path) as add:
+        for name in sorted(arrays):
+            add(name, arrays[name])
+
+
+class NpzMembers:
+    """Random access to the arrays of an NPZ archive, one member at a time: the zip's directory
+    is read once, and each :meth:`read` inflates only that member. The file stays open; a
+    forked or unpickled copy opens its own."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._zip: zipfile.ZipFile | None = None
+        self._pid = -1
+        self.names = frozenset(n[:-4] for n in self._open().namelist() if n.endswith(".npy"))
+
+    def _open(self) -> zipfile.ZipFile:
+        if self._zip is None or self._pid != os.getpid():
+            self._zip, self._pid = zipfile.ZipFile(self.path), os.getpid()
+        return self._zip
+
+    def read(self, name: str) -> np.ndarray:
+        """The member's array; KeyError if there is none, ValueError/OSError if it is corrupt."""
+        with self._open().open(f"{name}.npy") as f:
+            return np.lib.format.read_array(f, allow_pickle=False)
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_zip": None, "_pid": -1}
 
 
 def save_parquet(path: str | Path, table: pd.DataFrame) -> None:

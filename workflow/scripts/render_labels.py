@@ -1,14 +1,15 @@
-"""Render one variant's pseudo labels (range images and points) for one sequence."""
+"""Render one variant's pseudo labels (range images and points) for one sequence, streamed to labels.npz."""
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
 from xdmap import artifacts, logs
 from xdmap.drive import RawDrive
-from xdmap.render.sequence import RenderParams, render_sequence
+from xdmap.render.sequence import RenderParams, render_frames
 from xdmap.variants import Variant
 
 logs.to_file(snakemake.log[0])
-labels = render_sequence(RawDrive.open(snakemake.input.drive), Variant.parse(snakemake.wildcards.variant),
-                         artifacts.MAP.load(snakemake.input.map), artifacts.DETECTIONS.load(snakemake.input.detections),
-                         artifacts.load_poses(snakemake.input.poses).track, artifacts.SPLIT.load(snakemake.input.split),
-                         RenderParams.from_config(snakemake.params.labels))
-artifacts.save_labels(snakemake.output[0], labels)
+drive, variant = RawDrive.open(snakemake.input.drive), Variant.parse(snakemake.wildcards.variant)
+frames = render_frames(drive, variant, artifacts.MAP.load(snakemake.input.map),
+                       artifacts.DETECTIONS.load(snakemake.input.detections),
+                       artifacts.load_poses(snakemake.input.poses).track, artifacts.SPLIT.load(snakemake.input.split),
+                       RenderParams.from_config(snakemake.params.labels))
+artifacts.write_labels(snakemake.output[0], variant.name, drive.meta.sequence, drive.meta.lidar.shape, frames)

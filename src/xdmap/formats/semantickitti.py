@@ -17,6 +17,7 @@ IoU, while background is a trained class (learned 1) like the three objects (2, 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 import yaml
@@ -42,9 +43,12 @@ def unpack_label(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (raw & 0xFFFF).astype(np.uint16), (raw >> 16).astype(np.uint16)
 
 
-def label_map(point_semantic: np.ndarray) -> dict:
-    """The yaml's contents; ``content`` is each raw class's share of ``point_semantic``."""
-    counts = np.bincount(np.asarray(point_semantic, np.int64), minlength=256)
+def label_map(point_semantic: Iterable[np.ndarray]) -> dict:
+    """The yaml's contents; ``content`` is each raw class's share of the points, counted frame by
+    frame over ``point_semantic`` (one [N] array per frame, as a stream: no frame is kept)."""
+    counts = np.zeros(256, np.int64)
+    for part in point_semantic:
+        counts += np.bincount(np.asarray(part, np.int64), minlength=256)[:256]
     total = max(int(counts.sum()), 1)
     return {
         "name": "xdmap",
@@ -65,7 +69,7 @@ def write_frame(out: Path, frame: int, points: np.ndarray, semantic: np.ndarray,
         pack_label(semantic, instance).astype("<u4").tofile(tmp)
 
 
-def write_label_map(out: Path, point_semantic: np.ndarray) -> None:
+def write_label_map(out: Path, point_semantic: Iterable[np.ndarray]) -> None:
     io.save_yaml(out / "xdmap.yaml", label_map(point_semantic))
 
 

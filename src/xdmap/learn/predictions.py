@@ -33,7 +33,7 @@ def write(folder: str | Path, task: str, per_seed: list[tuple[int, list[Predicti
                         with io.atomic_path(out / "labels" / f"{p.frame:06d}.label") as f:
                             semantickitti.pack_label(p.semantic, np.zeros_like(p.semantic, np.uint32)).astype(
                                 "<u4").tofile(f)
-                    semantickitti.write_label_map(out, np.concatenate([p.semantic for p in items]))
+                    semantickitti.write_label_map(out, [p.semantic for p in items])
                 else:
                     coco_panoptic.write(out, np.array([p.frame for p in items]), np.stack([p.semantic for p in items]),
                                         np.stack([p.instance for p in items]))

@@ -25,5 +25,5 @@ def export_labels(out_dir: str | Path, drive: RawDrive, rendered: SequenceLabels
             semantic, instance = rendered.points(k)
             semantickitti.write_frame(sk, frame, np.concatenate([scan.xyz, scan.intensity[:, None]], axis=1),
                                       semantic, instance)
-        semantickitti.write_label_map(sk, rendered.point_semantic)
+        semantickitti.write_label_map(sk, rendered.point_semantic)  # read again, a frame at a time
         coco_panoptic.write(tmp / "coco_panoptic", rendered.frames, rendered.semantic, rendered.instance)

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterator
 
 import cv2
 import numpy as np
@@ -133,16 +134,22 @@ def network_inputs(xyz: np.ndarray, intensity: np.ndarray, lidar: SphericalLidar
     return channels, valid
 
 
-def sequence_inputs(drive: RawDrive, frames: list[int], track: PoseTrack, mc: bool) -> NetworkInputs:
-    """Network inputs (rule network_inputs) of the given frames, deskewed (mc) or as measured:
-    channels [F,5,H,W] float16 as :func:`network_inputs`, valid [F,H,W] bool."""
-    H, W = drive.meta.lidar.shape
-    chans, valid = [], []
+def frame_inputs(drive: RawDrive, frames: list[int], track: PoseTrack,
+                 mc: bool) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """(frame, channels [5,H,W] float16 as :func:`network_inputs`, valid [H,W] bool) of the given
+    frames, deskewed (mc) or as measured, one at a time (rule network_inputs streams them)."""
     for frame in frames:
         scan = drive.scan(frame)
         c, v = network_inputs(scan_at_reference(drive, frame, track, mc, scan), scan.intensity, drive.meta.lidar)
-        chans.append(c.astype(np.float16))
-        valid.append(v)
-    return NetworkInputs(drive.meta.sequence, mc, np.array(frames, np.int64),
-                         np.stack(chans) if chans else np.zeros((0, len(INPUT_CHANNELS), H, W), np.float16),
-                         np.stack(valid) if valid else np.zeros((0, H, W), bool))
+        yield frame, c.astype(np.float16), v
+
+
+def sequence_inputs(drive: RawDrive, frames: list[int], track: PoseTrack, mc: bool) -> NetworkInputs:
+    """:func:`frame_inputs` held in memory, for a few frames (the resolution study's)."""
+    return NetworkInputs.from_frames(drive.meta.sequence, mc, input_shape(drive.meta.lidar),
+                                     frame_inputs(drive, frames, track, mc))
+
+
+def input_shape(lidar: SphericalLidar) -> tuple[int, int, int]:
+    """(channels, rows, columns) of a frame's network input."""
+    return (len(INPUT_CHANNELS), *lidar.shape)

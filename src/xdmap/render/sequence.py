@@ -5,19 +5,20 @@ evaluated test frame (DESIGN section 6, :func:`xdmap.split.frames_used`). Per fr
 is deskewed to the trigger pose (motion compensation on) or used as measured (off), and
 labelled by XD-MAP (the map within the variant's range tau) or a baseline (the frame's
 detections, camera view only; the range does not apply to them). The result is an
-:class:`xdmap.artifacts.SequenceLabels` (labels.npz).
+:class:`xdmap.artifacts.SequenceLabels` (labels.npz), written a frame at a time.
 """
 
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from xdmap.artifacts import SequenceLabels
+from xdmap.artifacts import FrameLabels, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.motion import PoseTrack, scan_at_reference
 from xdmap.render.baselines import BaselineParams, render_baseline
@@ -44,41 +45,36 @@ class RenderParams:
             BaselineParams(section["baseline_depth_percentile"], section["b1_depth_margin_m"]))
 
 
-def render_sequence(drive: RawDrive, variant: Variant, table: pd.DataFrame, detections: pd.DataFrame,
-                    track: PoseTrack, split: pd.DataFrame, params: RenderParams = RenderParams()) -> SequenceLabels:
-    """Labels of every frame the variant uses; table: the map (artifacts.MAP), split: this sequence's."""
+def render_frames(drive: RawDrive, variant: Variant, table: pd.DataFrame, detections: pd.DataFrame,
+                  track: PoseTrack, split: pd.DataFrame,
+                  params: RenderParams = RenderParams()) -> Iterator[tuple[int, FrameLabels]]:
+    """(frame, labels) of every frame the variant uses, in order, one at a time (a writer streams
+    them: artifacts.write_labels); table: the map (artifacts.MAP), split: this sequence's."""
     meta = drive.meta
     frames = frames_used(split, meta.frame_rate_hz, variant.rate_hz)
-    H, W = meta.lidar.shape
-    sem, inst, sem0, psem, pinst, offsets = [], [], [], [], [], [0]
+    zeros = np.zeros(meta.lidar.shape, np.uint8)
     by_frame = {int(f): rows for f, rows in detections.groupby("frame")} if len(detections) else {}
     for frame in tqdm(frames, desc=f"labels {variant.name} {meta.sequence}", unit="frame", mininterval=5.0):
         xyz = scan_at_reference(drive, frame, track, variant.motion_compensation)
         if variant.method == "xdmap":
             T_world_lidar = track.at(np.array([drive.trigger_time(frame)]))[0] @ meta.T_vehicle_lidar
             out = render_xdmap(xyz, T_world_lidar, table, meta.lidar, variant.range_m, params.labels)
-            sem0.append(out.semantic_undilated)
+            undilated = out.semantic_undilated
         else:
             proj = project_points(xyz, meta.lidar)
             rows = by_frame.get(frame, detections.iloc[:0])
             out = render_baseline(variant.method, xyz, proj.index, rows, meta.lidar, meta.camera, meta.T_camera_lidar,
                                   params.baseline)
-            sem0.append(np.zeros((H, W), np.uint8))
-        sem.append(out.semantic)
-        inst.append(out.instance)
-        psem.append(out.point_semantic)
-        pinst.append(out.point_instance)
-        offsets.append(offsets[-1] + len(out.point_semantic))
+            undilated = zeros
+        yield frame, FrameLabels(np.asarray(out.semantic, np.uint8), np.asarray(out.instance, np.uint32), undilated,
+                                 np.asarray(out.point_semantic, np.uint8), np.asarray(out.point_instance, np.uint32))
     n_eval = int(split["evaluate"].sum())
     log.info("%s %s: %d frames rendered (%d training frames at %g Hz and %d evaluated test frames)",
              variant.name, meta.sequence, len(frames), len(frames) - n_eval, variant.rate_hz, n_eval)
 
-    def stack(images: list, dtype) -> np.ndarray:
-        return np.stack(images).astype(dtype) if images else np.zeros((0, H, W), dtype)
 
-    def concat(parts: list, dtype) -> np.ndarray:
-        return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)
-
-    return SequenceLabels(variant.name, meta.sequence, np.array(frames, np.int64), stack(sem, np.uint8),
-                          stack(inst, np.uint32), stack(sem0, np.uint8), np.array(offsets, np.int64),
-                          concat(psem, np.uint8), concat(pinst, np.uint32))
+def render_sequence(drive: RawDrive, variant: Variant, table: pd.DataFrame, detections: pd.DataFrame,
+                    track: PoseTrack, split: pd.DataFrame, params: RenderParams = RenderParams()) -> SequenceLabels:
+    """:func:`render_frames` held in memory, for small sequences (the resolution study's)."""
+    return SequenceLabels.from_frames(variant.name, drive.meta.sequence, drive.meta.lidar.shape,
+                                      render_frames(drive, variant, table, detections, track, split, params))
