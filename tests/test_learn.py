@@ -277,3 +277,39 @@ def test_claims_follow_the_scores_and_their_spread():
     assert by[("B2 > B1", "2D mIoU")].verdict == "inconclusive"
     assert by[("10 Hz > 0.5 Hz", "2D mIoU")].verdict == "not run"
     assert by[("B2 > B1", "2D mIoU")].seeds == "3/3"
+
+
+def test_predictions_are_saved_as_they_come_and_read_back_as_written(tmp_path):
+    """predictions.writing saves each frame when it is added (2D: COCO panoptic PNGs, 3D:
+    SemanticKITTI labels) and the closing files from what it kept; a failure leaves no folder."""
+    from xdmap.formats import semantickitti
+    from xdmap.learn import predictions
+    from xdmap.learn.run import Prediction
+
+    sem = np.zeros((2, 3), np.uint8)
+    sem[0, 1], sem[1, 2] = labels.POLE, labels.TRAFFIC_SIGN
+    inst = np.where(sem > 0, 4, 0).astype(np.int64)
+    folder = tmp_path / "panoptic2d"
+    with predictions.writing(folder, "panoptic2d") as add:
+        for seed in (0, 1):
+            add(seed, Prediction("s", 7, sem, inst))
+            add(seed, Prediction("s", 9, np.zeros_like(sem), np.zeros_like(inst)))
+            assert (tmp_path / next(p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp"))
+                    / f"seed{seed}" / "s" / "panoptic" / "000009.png").exists()  # written at once
+    back = predictions.read_2d(folder / "seed1" / "s")
+    assert sorted(back) == [7, 9] and np.array_equal(back[7][0], sem) and (back[9][0] == labels.BACKGROUND).all()
+    assert len(np.unique(back[7][1][sem > 0])) == 2  # a pole and a sign: two thing segments
+
+    folder3 = tmp_path / "semantic3d"
+    with predictions.writing(folder3, "semantic3d") as add:
+        add(0, Prediction("s", 3, np.array([1, 1, 2, 0], np.uint8), None))
+        add(0, Prediction("s", 4, np.array([3], np.uint8), None))
+    assert predictions.read_3d(folder3 / "seed0" / "s")[3].tolist() == [1, 1, 2, 0]
+    content = semantickitti.read_label_map(folder3 / "seed0" / "s" / "xdmap.yaml")["content"]
+    assert content[1] == pytest.approx(2 / 5) and content[3] == pytest.approx(1 / 5)
+
+    with pytest.raises(RuntimeError, match="model failed"):
+        with predictions.writing(tmp_path / "failed", "semantic3d") as add:
+            add(0, Prediction("s", 3, np.array([1], np.uint8), None))
+            raise RuntimeError("model failed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["panoptic2d", "semantic3d"]

@@ -52,16 +52,34 @@ def segments(semantic: np.ndarray, instance: np.ndarray) -> tuple[np.ndarray, li
     return ids, info
 
 
-def write(out: Path, frames: np.ndarray, semantic: np.ndarray, instance: np.ndarray) -> None:
-    """PNGs and panoptic.json of range-image labels: frames [F], semantic [F,H,W], instance [F,H,W]."""
-    images, annotations = [], []
-    H, W = semantic.shape[1:]
-    (out / "panoptic").mkdir(parents=True, exist_ok=True)
+class PanopticWriter:
+    """COCO panoptic written image by image: :meth:`add` saves a frame's PNG at once and keeps
+    only its segments_info; :meth:`close` writes panoptic.json."""
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        self.images: list[dict] = []
+        self.annotations: list[dict] = []
+        (self.out / "panoptic").mkdir(parents=True, exist_ok=True)
+
+    def add(self, frame: int, semantic: np.ndarray, instance: np.ndarray) -> None:
+        ids, info = segments(semantic, instance)
+        name = f"{int(frame):06d}.png"
+        io.save_png(self.out / "panoptic" / name, id_to_rgb(ids))
+        H, W = semantic.shape
+        self.images.append({"id": int(frame), "file_name": name, "height": int(H), "width": int(W)})
+        self.annotations.append({"image_id": int(frame), "file_name": name, "segments_info": info})
+
+    def close(self) -> None:
+        with io.atomic_path(self.out / "panoptic.json") as tmp:
+            tmp.write_text(json.dumps({"images": self.images, "annotations": self.annotations,
+                                       "categories": categories()}))
+
+
+def write(out: Path, frames: np.ndarray, semantic, instance) -> None:
+    """PNGs and panoptic.json of range-image labels: frames [F]; semantic and instance indexed by
+    frame position ([F,H,W] arrays, or stacks read a frame at a time)."""
+    writer = PanopticWriter(out)
     for k, frame in enumerate(np.asarray(frames).astype(int)):
-        ids, info = segments(semantic[k], instance[k])
-        name = f"{frame:06d}.png"
-        io.save_png(out / "panoptic" / name, id_to_rgb(ids))
-        images.append({"id": int(frame), "file_name": name, "height": int(H), "width": int(W)})
-        annotations.append({"image_id": int(frame), "file_name": name, "segments_info": info})
-    with io.atomic_path(out / "panoptic.json") as tmp:
-        tmp.write_text(json.dumps({"images": images, "annotations": annotations, "categories": categories()}))
+        writer.add(frame, semantic[k], instance[k])
+    writer.close()

@@ -43,12 +43,18 @@ def unpack_label(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (raw & 0xFFFF).astype(np.uint16), (raw >> 16).astype(np.uint16)
 
 
-def label_map(point_semantic: Iterable[np.ndarray]) -> dict:
-    """The yaml's contents; ``content`` is each raw class's share of the points, counted frame by
-    frame over ``point_semantic`` (one [N] array per frame, as a stream: no frame is kept)."""
+def class_counts(point_semantic: Iterable[np.ndarray]) -> np.ndarray:
+    """[256] int64 points per raw class, counted frame by frame over ``point_semantic`` (one [N]
+    array per frame, as a stream: no frame is kept)."""
     counts = np.zeros(256, np.int64)
     for part in point_semantic:
         counts += np.bincount(np.asarray(part, np.int64), minlength=256)[:256]
+    return counts
+
+
+def label_map(counts: np.ndarray) -> dict:
+    """The yaml's contents; ``content`` is each raw class's share of the points, from the [256]
+    points per raw class (:func:`class_counts`)."""
     total = max(int(counts.sum()), 1)
     return {
         "name": "xdmap",
@@ -69,8 +75,9 @@ def write_frame(out: Path, frame: int, points: np.ndarray, semantic: np.ndarray,
         pack_label(semantic, instance).astype("<u4").tofile(tmp)
 
 
-def write_label_map(out: Path, point_semantic: Iterable[np.ndarray]) -> None:
-    io.save_yaml(out / "xdmap.yaml", label_map(point_semantic))
+def write_label_map(out: Path, counts: np.ndarray) -> None:
+    """xdmap.yaml from the points per raw class (:func:`class_counts`)."""
+    io.save_yaml(out / "xdmap.yaml", label_map(counts))
 
 
 def read_label(path: str | Path) -> tuple[np.ndarray, np.ndarray]:

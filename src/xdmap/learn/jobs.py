@@ -15,7 +15,7 @@ from xdmap.learn import experiments, predictions
 from xdmap.learn.data import AugmentParams
 from xdmap.learn.experiments import ModelMetrics
 from xdmap.learn.models import resolve_device
-from xdmap.learn.run import SequenceData, evaluate_models, ignore_share, model_seed, train_model
+from xdmap.learn.run import SequenceData, evaluate_models, model_seed, train_model
 from xdmap.learn.train import TrainParams, loss_curve_figure
 from xdmap.metrics.scores import seed_summary
 from xdmap.variants import Variant
@@ -75,15 +75,16 @@ def evaluate_job(task: str, variant: str, training: dict, panoptic_min_points: i
     torch.set_num_threads(training["threads"])
     loaded = [artifacts.load_model(p, device, task=task, variant=variant) for p in models]
     seqs = load_sequences(inputs, reference_labels, splits, drives, poses, training["reference_variant"])
-    counts, preds = evaluate_models(task, v.motion_compensation, [m for _, m in loaded], seqs, panoptic_min_points)
-    share = ignore_share([p for per in preds for p in per])
-    if share:
-        raise ValueError(f"{task} {variant}: {share:.2%} of the predictions are ignore (255); a model predicts a class")
+    seeds = [ident["seed"] for ident, _ in loaded]
+    with predictions.writing(predictions_out, task) as add:  # saved frame by frame, replaced when complete
+        counts, share = evaluate_models(task, v.motion_compensation, [m for _, m in loaded], seqs, panoptic_min_points,
+                                        keep=lambda m, p: add(seeds[m], p))
+        if share:
+            raise ValueError(f"{task} {variant}: {share:.2%} of the predictions are ignore (255); a model predicts a class")
     summary = {ref: seed_summary(per_seed, training["bootstrap_samples"], 0) for ref, per_seed in counts.items()}
     for ref, s in summary.items():
         log.info("%s %s vs %s: %s", task, variant, ref,
                  {k: round(x["mean"], 2) for k, x in s.items() if k in ("mIoU", "PQ_th")})
-    predictions.write(predictions_out, task, [(ident["seed"], p) for (ident, _), p in zip(loaded, preds)])
     artifacts.save_model_metrics(metrics_out, ModelMetrics(task, variant, counts, summary),
                                  training["reference_variant"])
 

@@ -9,8 +9,10 @@ results/predictions/{task}/{variant}/seed{k}/{seq}/
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -19,24 +21,31 @@ from xdmap.formats import coco_panoptic, semantickitti
 from xdmap.learn.run import Prediction
 
 
-def write(folder: str | Path, task: str, per_seed: list[tuple[int, list[Prediction]]]) -> None:
-    """Every seed's predictions into ``folder`` (written whole, atomically)."""
+@contextlib.contextmanager
+def writing(folder: str | Path, task: str) -> Iterator[Callable[[int, Prediction], None]]:
+    """Yield ``add(seed, prediction)``, which saves one frame's prediction at once (a PNG or a
+    .label file) and keeps only what the closing files need (segments_info, class counts); the
+    folder replaces ``folder`` when the block ends without error (nothing half-written)."""
     with io.atomic_dir(folder) as tmp:
-        for k, preds in per_seed:
-            by_seq: dict[str, list[Prediction]] = {}
-            for p in preds:
-                by_seq.setdefault(p.sequence, []).append(p)
-            for seq, items in by_seq.items():
-                out = Path(tmp) / f"seed{k}" / seq
-                if task == "semantic3d":
-                    for p in items:
-                        with io.atomic_path(out / "labels" / f"{p.frame:06d}.label") as f:
-                            semantickitti.pack_label(p.semantic, np.zeros_like(p.semantic, np.uint32)).astype(
-                                "<u4").tofile(f)
-                    semantickitti.write_label_map(out, [p.semantic for p in items])
-                else:
-                    coco_panoptic.write(out, np.array([p.frame for p in items]), np.stack([p.semantic for p in items]),
-                                        np.stack([p.instance for p in items]))
+        panoptic: dict[tuple[int, str], coco_panoptic.PanopticWriter] = {}
+        counts: dict[tuple[int, str], np.ndarray] = {}
+
+        def add(seed: int, p: Prediction) -> None:
+            out = Path(tmp) / f"seed{seed}" / p.sequence
+            if task == "semantic3d":
+                with io.atomic_path(out / "labels" / f"{p.frame:06d}.label") as f:
+                    semantickitti.pack_label(p.semantic, np.zeros_like(p.semantic, np.uint32)).astype("<u4").tofile(f)
+                key = (seed, p.sequence)
+                counts[key] = counts.get(key, 0) + semantickitti.class_counts([p.semantic])
+            else:
+                writer = panoptic.setdefault((seed, p.sequence), coco_panoptic.PanopticWriter(out))
+                writer.add(p.frame, p.semantic, p.instance)
+
+        yield add
+        for writer in panoptic.values():
+            writer.close()
+        for (seed, seq), c in counts.items():
+            semantickitti.write_label_map(Path(tmp) / f"seed{seed}" / seq, c)
 
 
 def read_2d(folder: str | Path, frames=None) -> dict[int, tuple[np.ndarray, np.ndarray]]:

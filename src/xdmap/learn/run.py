@@ -20,6 +20,7 @@ import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -165,13 +166,16 @@ def _eval_frames(task: str, variant_mc: bool, sequences: list[SequenceData]):
 
 
 def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[SequenceData],
-                    panoptic_min_points: int = 1) -> tuple[dict[str, list[FrameCounts]], list[list[Prediction]]]:
-    """Counts per frame for each reference ({reference: [FrameCounts per model]}) and the
-    predictions of each model; ``sequences`` carry the reference variant's labels. Each frame is
-    loaded, deskewed and projected once for all the models."""
+                    panoptic_min_points: int = 1,
+                    keep: Callable[[int, Prediction], None] | None = None) -> tuple[dict[str, list[FrameCounts]], float]:
+    """Counts per frame for each reference ({reference: [FrameCounts per model]}) and the share of
+    predicted ignore labels (255; a model never predicts ignore, so it must be 0); ``sequences``
+    carry the reference variant's labels. Each frame is loaded, deskewed and projected once for
+    all the models; each prediction goes to ``keep(model index, prediction)`` as it is made (a
+    writer saves it) and is not held: memory does not grow with the frames."""
     check_task(task)
     per_ref: list[dict[str, tuple[list, list, list]]] = [{} for _ in models]
-    predictions: list[list[Prediction]] = [[] for _ in models]
+    ignored = predicted = 0
     for ev in _eval_frames(task, variant_mc, sequences):
         for m, model in enumerate(models):
             if task in TASKS_2D:
@@ -180,7 +184,10 @@ def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[S
             else:
                 sem, inst = model.predict(*ev.inputs), None
                 p_sem, p_inst = sem, None
-            predictions[m].append(Prediction(ev.sequence, ev.frame, sem, inst))
+            ignored += int((sem == labels.IGNORE).sum())
+            predicted += sem.size
+            if keep is not None:
+                keep(m, Prediction(ev.sequence, ev.frame, sem, inst))
             for name, (r_sem, r_inst) in ev.refs.items():
                 frames_, cms, pqs = per_ref[m].setdefault(name, ([], [], []))
                 frames_.append((ev.sequence, ev.frame))
@@ -191,10 +198,4 @@ def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[S
     for refs in per_ref:
         for name, (frames_, cms, pqs) in refs.items():
             counts.setdefault(name, []).append(FrameCounts.collect(frames_, cms, pqs if task == "panoptic2d" else None))
-    return counts, predictions
-
-
-def ignore_share(predictions: list[Prediction]) -> float:
-    """Share of predicted ignore (255) labels: a model never predicts ignore, so this must be 0."""
-    n = sum(p.semantic.size for p in predictions)
-    return float(sum(int((p.semantic == labels.IGNORE).sum()) for p in predictions) / max(n, 1))
+    return counts, ignored / max(predicted, 1)

@@ -20,10 +20,12 @@ def export_labels(out_dir: str | Path, drive: RawDrive, rendered: SequenceLabels
     SemanticKITTI scans are the raw sweeps as measured, in the LiDAR frame."""
     with io.atomic_dir(out_dir) as tmp:
         sk = tmp / "semantickitti"
+        counts = np.zeros(256, np.int64)
         for k, frame in enumerate(rendered.frames.astype(int)):
             scan = drive.scan(frame)
             semantic, instance = rendered.points(k)
             semantickitti.write_frame(sk, frame, np.concatenate([scan.xyz, scan.intensity[:, None]], axis=1),
                                       semantic, instance)
-        semantickitti.write_label_map(sk, rendered.point_semantic)  # read again, a frame at a time
+            counts += semantickitti.class_counts([semantic])
+        semantickitti.write_label_map(sk, counts)
         coco_panoptic.write(tmp / "coco_panoptic", rendered.frames, rendered.semantic, rendered.instance)
