@@ -116,6 +116,24 @@ def test_simulated_error_rates_follow_the_config():
     assert [d.score for d in again] == [d.score for d in results[7]]
 
 
+def test_an_object_on_each_edge_of_the_image_is_truncated_there_and_nowhere_else():
+    """The detector works on each object's bounding box: an object on the top, bottom, left or
+    right edge is found at that edge (and truncated by border_px), one a pixel inside is not."""
+    ids = np.zeros((H, W), np.uint16)
+    ids[0:6, 40:50], ids[H - 6:H, 40:50], ids[20:30, 0:6], ids[20:30, W - 6:W] = 3, 4, 5, 6
+    ids[1:7, 60:70] = 7  # one row below the top edge
+    objects = pd.DataFrame({"id": [3, 4, 5, 6, 7], "kind": ["sign"] * 5, "label": [labels.TRAFFIC_SIGN] * 5,
+                            "instance": [3, 4, 5, 6, 7]})
+    errors = ErrorModel(miss_rate=0, half_area_px=0, border_px=2, border_miss_rate=0, boundary_px=0,
+                        confusion_rate=0, false_positive_rate=0, min_area_px=1)
+    found = SimulatedDetector(objects, lambda frame: ids, "fake", errors, seed=0).detect(0, np.zeros((H, W, 3), np.uint8))
+    inner = np.zeros((H, W), bool)
+    inner[2:H - 2, 2:W - 2] = True
+    assert len(found) == 5
+    for k, d in zip((3, 4, 5, 6, 7), found):  # in increasing instance order
+        assert np.array_equal(d.mask, (ids == k) & (inner if k != 7 else True)), k
+
+
 def _tiny_checkpoint(path, id2label):
     import torch
     from transformers import (Mask2FormerConfig, Mask2FormerForUniversalSegmentation, Mask2FormerImageProcessor,

@@ -17,17 +17,18 @@ WHOLE = ("one", "all_frames", "all_frames_points")
 
 
 def test_the_line_through_known_jobs_is_raised_to_the_most_costly(monkeypatch):
-    jobs = pd.DataFrame({"rule": "render_labels", "config": "x", "job": ["a", "b", "c"], "frames": [100, 200, 200],
+    jobs = pd.DataFrame({"rule": "fit_map", "config": "x", "job": ["a", "b", "c"], "frames": [100, 200, 200],
                          "all_frames": 500, "points": 1e6, "pixels": 0, "max_rss_mb": [300.0, 500.0, 520.0],
                          "s": [10.0, 20.0, 20.0]})
     monkeypatch.setattr(resources, "measured", lambda: jobs)
     resources.line.cache_clear()
     try:
-        # size frames x Mpoints; least squares 90 + 2.1 x, and the job at 520 lies 10 above it
-        a, b = resources.line("render_labels", "max_rss_mb")
+        # fit_map's memory grows with frames x Mpoints, its time with frames x (Mpoints + Mpixels):
+        # least squares 90 + 2.1 x, and the job at 520 lies 10 above it
+        a, b = resources.line("fit_map", "max_rss_mb")
         assert b == pytest.approx(2.1) and a == pytest.approx(100.0, abs=1e-6)
         assert all(a + b * x >= y - 1e-9 for x, y in zip([100, 200, 200], [300, 500, 520]))
-        assert resources.line("render_labels", "s") == pytest.approx((0.0, 0.1), abs=1e-9)
+        assert resources.line("fit_map", "s") == pytest.approx((0.0, 0.1), abs=1e-9)
     finally:
         resources.line.cache_clear()
 
@@ -56,6 +57,21 @@ def test_needs_grow_with_the_sensor_and_the_sequence():
         assert resources.mem_mb(rule, bigger, "seq1") > resources.mem_mb(rule, config, "seq1")
         assert resources.mem_mb(rule, config, "seq1") >= resources.mem_mb(rule, config, "seq2")
     assert resources.mem_mb("effective_config", bigger) == resources.mem_mb("effective_config", config)
+
+
+def test_a_streamed_stage_needs_the_same_memory_for_any_sequence_length():
+    config = CONFIGS["default"]
+    frames = {s: resources.frames_of(config, s) for s in config["sequences"]}
+    longest, shortest = max(frames, key=frames.get), min(frames, key=frames.get)
+    def memory_size(rule, seq):  # the size a rule's memory line is read at (before headroom and rounding)
+        return resources._sizes(config, rule, seq)[0]
+
+    for rule in ("render_labels", "label_quality", "label_breakdown", "export_labels", "network_inputs", "train",
+                 "evaluate"):
+        assert memory_size(rule, longest) == memory_size(rule, shortest) > 0, rule
+        assert resources.mem_mb(rule, config, longest) == resources.mem_mb(rule, config, shortest), rule
+    assert memory_size("render_labels", longest) < resources._sizes(config, "render_labels", longest)[1]  # time grows
+    assert memory_size("fit_map", longest) > memory_size("fit_map", shortest)  # its observations do grow
 
 
 def test_every_rule_of_the_workflow_has_a_size_and_measured_jobs():

@@ -37,7 +37,9 @@ ROUTE_FACTOR = 1.07  # frames / (grid route length / speed x rate): 1.04-1.11 on
 CSV = "resources.csv"
 COLUMNS = ["rule", "config", "job", "frames", "all_frames", "points", "pixels", "max_rss_mb", "s"]
 
-# rule -> (memory size, time size); the sizes: see :func:`size`
+# rule -> (memory size, time size); the sizes: see :func:`size`. The label, input, training and
+# evaluation stages stream their frames (labels.npz and inputs.npz are read and written a frame
+# at a time): their memory is one scan's, whatever the sequence's length.
 SIZES = {
     "effective_config": ("one", "one"),
     "build_city": ("one", "one"),
@@ -57,16 +59,16 @@ SIZES = {
     "table1": ("one", "one"),
     "reproject": ("pixels", "frames_pixels"),
     "reprojection_table": ("one", "one"),
-    "render_labels": ("frames_points", "frames_points"),
-    "label_quality": ("frames_points", "frames_points"),
+    "render_labels": ("points", "frames_points"),
+    "label_quality": ("points", "frames_points"),
     "label_table": ("one", "one"),
-    "label_breakdown": ("frames_points", "frames_points"),
+    "label_breakdown": ("points", "frames_points"),
     "label_breakdown_table": ("one", "one"),
     "label_figures": ("points", "points"),
-    "export_labels": ("frames_points", "frames_points"),
-    "network_inputs": ("frames_points", "frames_points"),
-    "train": ("all_frames_points", "all_frames_points"),
-    "evaluate": ("all_frames_points", "all_frames_points"),
+    "export_labels": ("points", "frames_points"),
+    "network_inputs": ("points", "frames_points"),
+    "train": ("points", "all_frames_points"),
+    "evaluate": ("points", "all_frames_points"),
     "model_tables": ("one", "one"),
     "prediction_figures": ("points", "points"),
 }

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import pandas as pd
+from scipy import ndimage
 
 from xdmap import labels, seeding
 from xdmap.detect.base import Detection
@@ -73,24 +74,31 @@ class SimulatedDetector:
         ids = self.camera_ids(frame).astype(np.int64)
         H, W = ids.shape
         out = []
+        # each physical object's pixels, in increasing instance order, within its bounding box
+        # (object ids and instances start at 1; 0 is the sky): one pass over the image, and
+        # the per-object work on the box only
         inst = self.instance[ids]
-        for key in np.unique(inst[ids > 0]):
-            mask = inst == key
-            obj = ids[mask][0]
+        for key, box in enumerate(ndimage.find_objects(inst)):
+            if box is None:
+                continue
+            crop = inst[box] == key + 1
+            obj = ids[box][crop][0]  # the first pixel in raster order, as in the whole image
             label, false_positive = int(self.cls[obj]), False
             if label == labels.BACKGROUND:
                 if self.look_alike[obj] == 0 or rng.random() >= e.false_positive_rate:
                     continue
                 label, false_positive = int(self.look_alike[obj]), True
-            area = int(mask.sum())
+            area = int(crop.sum())
             if not false_positive and rng.random() >= (1 - e.miss_rate) * area**2 / (area**2 + e.half_area_px**2):
                 self.counts["missed_small"] += 1
                 continue
-            at_border = _touches_border(mask)
+            at_border = _touches_border(crop, box, (H, W))
             if at_border and rng.random() < e.border_miss_rate:
                 self.counts["missed_border"] += 1
                 continue
-            mask = _wobble(mask, e.boundary_px, rng)
+            mask = np.zeros((H, W), bool)
+            mask[box] = crop
+            mask = _wobble(mask, e.boundary_px, rng, box)
             if at_border:
                 mask = _truncate(mask, e.border_px)
             if mask.sum() < e.min_area_px:
@@ -105,8 +113,11 @@ class SimulatedDetector:
         return out
 
 
-def _touches_border(mask: np.ndarray) -> bool:
-    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+def _touches_border(crop: np.ndarray, box: tuple[slice, slice], shape: tuple[int, int]) -> bool:
+    """Whether a mask, given as its crop to its bounding box, has a pixel on the image's edge."""
+    rows, cols = box
+    return bool((rows.start == 0 and crop[0].any()) or (rows.stop == shape[0] and crop[-1].any())
+                or (cols.start == 0 and crop[:, 0].any()) or (cols.stop == shape[1] and crop[:, -1].any()))
 
 
 def _truncate(mask: np.ndarray, px: int) -> np.ndarray:
@@ -117,14 +128,14 @@ def _truncate(mask: np.ndarray, px: int) -> np.ndarray:
     return out
 
 
-def _wobble(mask: np.ndarray, sigma_px: float, rng: np.random.Generator) -> np.ndarray:
-    """Move the mask boundary by a random offset plus a smooth wobble (both 1-sigma sigma_px)."""
+def _wobble(mask: np.ndarray, sigma_px: float, rng: np.random.Generator, box: tuple[slice, slice]) -> np.ndarray:
+    """Move the mask boundary by a random offset plus a smooth wobble (both 1-sigma sigma_px);
+    box: the mask's tight bounding box (rows, columns)."""
     if sigma_px <= 0 or not mask.any():
         return mask
-    ys, xs = np.nonzero(mask)
     pad = int(np.ceil(4 * sigma_px)) + 2
-    y0, y1 = max(ys.min() - pad, 0), min(ys.max() + pad + 1, mask.shape[0])
-    x0, x1 = max(xs.min() - pad, 0), min(xs.max() + pad + 1, mask.shape[1])
+    y0, y1 = max(box[0].start - pad, 0), min(box[0].stop + pad, mask.shape[0])
+    x0, x1 = max(box[1].start - pad, 0), min(box[1].stop + pad, mask.shape[1])
     crop = mask[y0:y1, x0:x1].astype(np.uint8)
     inside = cv2.distanceTransform(crop, cv2.DIST_L2, 3)
     outside = cv2.distanceTransform(1 - crop, cv2.DIST_L2, 3)
