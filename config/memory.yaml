@@ -1,4 +1,4 @@
-# Memory at paper size on one machine: one sequence of 529 frames (seq1's route of the default
+# Memory at paper size on one machine: one sequence of 542 frames (seq1's route of the default
 # town at 11 m/s) from the paper's sensors (128 x 1812 LiDAR at 10 Hz, 4096 x 1536 camera), with
 # the paper's label angles and toy-size models, so that each per-sequence rule's peak memory
 # (results/benchmarks/*, max_rss) is measured at the paper's frame size in under an hour on

@@ -4,9 +4,13 @@ COCO panoptic import, and the errors for bad masks and unmappable classes."""
 from __future__ import annotations
 
 import json
+
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pycocotools import mask as coco_mask
 
 from xdmap import artifacts, io, labels
@@ -38,6 +42,28 @@ def test_rle_round_trip_is_coco_compatible():
     assert len(parts) == 2 and all(p.dtype == np.int32 for p in parts)
     first = min(parts, key=lambda p: p[:, 1].min())
     assert first[:, 0].min() == 5 and first[:, 0].max() == 8 and first[:, 1].max() == 29
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 40), st.integers(0, 2**32 - 1), st.sampled_from([0.02, 0.3, 0.9]))
+def test_masks_from_their_box_equal_pycocotools_and_opencv_on_the_whole_image(h, w, seed, density):
+    """encode, bbox and contours work on the mask's bounding box; the results equal those of
+    pycocotools and OpenCV on the whole image, for masks on the image's edges too."""
+    rng = np.random.default_rng(seed)
+    mask = np.zeros((h, w), bool)
+    y0, x0 = rng.integers(0, h), rng.integers(0, w)
+    y1, x1 = rng.integers(y0, h) + 1, rng.integers(x0, w) + 1
+    mask[y0:y1, x0:x1] = rng.random((y1 - y0, x1 - x0)) < density
+    whole = coco_mask.encode(np.asfortranarray(mask.astype(np.uint8)))["counts"].decode("ascii")
+    assert masks.encode(mask) == whole
+    found, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    ours = masks.contours(mask)
+    assert len(ours) == len(found) and all(np.array_equal(a, b.reshape(-1, 2)) for a, b in zip(ours, found))
+    if mask.any():
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        assert masks.bbox(mask) == (cols[0], rows[0], cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1)
+    full = np.ones((h, w), bool)
+    assert masks.encode(full) == coco_mask.encode(np.asfortranarray(full.astype(np.uint8)))["counts"].decode("ascii")
 
 
 def test_a_mask_outside_the_image_is_refused():

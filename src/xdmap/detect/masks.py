@@ -9,9 +9,37 @@ from pycocotools import mask as coco_mask
 
 
 def encode(mask: np.ndarray) -> str:
-    """COCO compressed RLE counts of a [H,W] bool mask (column-major runs, as pycocotools)."""
-    rle = coco_mask.encode(np.asfortranarray(mask.astype(np.uint8)))
+    """COCO compressed RLE counts of a [H,W] bool mask (column-major runs, as pycocotools'
+    ``encode``), from the runs inside the mask's bounding box: a small mask of a large image
+    costs its box, not the image."""
+    mask = np.asarray(mask, bool)
+    H, W = mask.shape
+    box = _box(mask)
+    if box is None:
+        counts = [H * W]
+    else:
+        y0, y1, x0, x1 = box
+        cols, rows = np.nonzero(mask[y0:y1, x0:x1].T)  # column-major order
+        index = (cols + x0) * H + (rows + y0)  # increasing
+        breaks = np.flatnonzero(np.diff(index) != 1) + 1
+        starts = index[np.r_[0, breaks]]
+        ends = index[np.r_[breaks - 1, len(index) - 1]] + 1
+        runs = np.empty(2 * len(starts), np.int64)
+        runs[0::2] = starts - np.r_[0, ends[:-1]]  # zeros before each run of ones
+        runs[1::2] = ends - starts
+        counts = runs.tolist() + ([H * W - int(ends[-1])] if ends[-1] < H * W else [])
+    rle = coco_mask.frPyObjects({"counts": counts, "size": [H, W]}, H, W)
     return rle["counts"].decode("ascii")
+
+
+def _box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(row0, row1, col0, col1), end exclusive, of a mask's true pixels; None if it has none."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if len(rows) == 0:
+        return None
+    y0, y1 = int(rows[0]), int(rows[-1]) + 1
+    cols = np.flatnonzero(mask[y0:y1].any(axis=0))
+    return y0, y1, int(cols[0]), int(cols[-1]) + 1
 
 
 def decode(counts: str, height: int, width: int) -> np.ndarray:
@@ -26,15 +54,25 @@ def mask_of(row: pd.Series) -> np.ndarray:
 
 def bbox(mask: np.ndarray) -> tuple[float, float, float, float]:
     """COCO box (x, y, width, height) in pixels of a non-empty mask: the pixel edges it covers."""
-    rows, cols = np.any(mask, axis=1), np.any(mask, axis=0)
-    y0, y1 = np.flatnonzero(rows)[[0, -1]]
-    x0, x1 = np.flatnonzero(cols)[[0, -1]]
-    return float(x0), float(y0), float(x1 - x0 + 1), float(y1 - y0 + 1)
+    box = _box(np.asarray(mask, bool))
+    if box is None:
+        raise ValueError("bbox of an empty mask")
+    y0, y1, x0, x1 = box
+    return float(x0), float(y0), float(x1 - x0), float(y1 - y0)
 
 
 def contours(mask: np.ndarray) -> list[np.ndarray]:
-    """Outer boundary pixels of each connected part, [M,2] int32 (x, y) each, OpenCV order."""
-    found, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    """Outer boundary pixels of each connected part, [M,2] int32 (x, y) each, OpenCV order;
+    traced in the mask's bounding box grown by a pixel (the same contours as in the whole image)."""
+    mask = np.asarray(mask, bool)
+    box = _box(mask)
+    if box is None:
+        return []
+    y0, y1, x0, x1 = box
+    y0, x0 = max(y0 - 1, 0), max(x0 - 1, 0)
+    y1, x1 = min(y1 + 1, mask.shape[0]), min(x1 + 1, mask.shape[1])
+    crop = np.ascontiguousarray(mask[y0:y1, x0:x1], np.uint8)
+    found, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0))
     return [c.reshape(-1, 2).astype(np.int32) for c in found]
 
 
