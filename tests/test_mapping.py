@@ -206,9 +206,10 @@ def test_outline_points_next_to_another_mask_are_not_silhouette():
     post = np.zeros_like(plate)
     post[5:40, 28:32] = True
     plate &= ~post
-    edges = silhouette_edges(plate, post, 2)
+    count = plate.astype(np.int32) + post  # the frame's masks covering each pixel
+    edges = silhouette_edges(plate, count, 2)
     assert len(edges) and not ((edges[:, 0] > 25.5) & (edges[:, 0] < 33.5)).any()  # post cols 28-31, +- 2 px
-    assert len(silhouette_edges(plate, np.zeros_like(plate), 2)) == len(masks.edge_points(plate))
+    assert len(silhouette_edges(plate, plate.astype(np.int32), 2)) == len(masks.edge_points(plate))
 
 
 @settings(max_examples=30, deadline=None)

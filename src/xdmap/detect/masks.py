@@ -80,15 +80,33 @@ def edge_points(mask: np.ndarray, drop_border: bool = True) -> np.ndarray:
     """[M,2] float64 (col, row) points on the mask's outline: the midpoints of every pixel edge
     between a mask pixel and a non-mask 4-neighbour (integers are pixel centres, so an edge
     lies half a pixel from the centre). With drop_border, edges on the image border are left
-    out: there the mask is cut by the image, not by the object's silhouette."""
+    out: there the mask is cut by the image, not by the object's silhouette. Found in the
+    mask's bounding box grown by a pixel, in the order of a row-major pass over the image."""
     m = np.asarray(mask, bool)
-    padded = np.pad(m, 1, constant_values=False)
+    box = _box(m)
+    if box is None:
+        return np.zeros((0, 2), np.float64)
+    (y0, y1, x0, x1), (H, W) = box, m.shape
+    y0, x0, y1, x1 = max(y0 - 1, 0), max(x0 - 1, 0), min(y1 + 1, H), min(x1 + 1, W)
+    crop = m[y0:y1, x0:x1]
+    padded = np.pad(crop, 1, constant_values=False)  # beyond the grown box: no mask pixel, in or out of the image
     out = []
     for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-        neighbour = padded[1 + dr: 1 + dr + m.shape[0], 1 + dc: 1 + dc + m.shape[1]]
-        rows, cols = np.nonzero(m & ~neighbour)
+        neighbour = padded[1 + dr: 1 + dr + crop.shape[0], 1 + dc: 1 + dc + crop.shape[1]]
+        rows, cols = np.nonzero(crop & ~neighbour)
+        rows, cols = rows + y0, cols + x0
         if drop_border:
-            keep = (rows + dr >= 0) & (rows + dr < m.shape[0]) & (cols + dc >= 0) & (cols + dc < m.shape[1])
+            keep = (rows + dr >= 0) & (rows + dr < H) & (cols + dc >= 0) & (cols + dc < W)
             rows, cols = rows[keep], cols[keep]
         out.append(np.stack([cols + 0.5 * dc, rows + 0.5 * dr], axis=1))
     return np.concatenate(out).astype(np.float64)
+
+
+def box_of(mask: np.ndarray, grow: int = 0) -> tuple[slice, slice] | None:
+    """(rows, columns) slices of a mask's bounding box grown by ``grow`` pixels within the image;
+    None for an empty mask."""
+    box = _box(np.asarray(mask, bool))
+    if box is None:
+        return None
+    (y0, y1, x0, x1), (H, W) = box, np.shape(mask)
+    return slice(max(y0 - grow, 0), min(y1 + grow, H)), slice(max(x0 - grow, 0), min(x1 + grow, W))

@@ -77,12 +77,18 @@ def _subsample(points: np.ndarray, limit: int) -> np.ndarray:
     return points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
 
 
-def silhouette_edges(mask: np.ndarray, others: np.ndarray, occlusion_px: int) -> np.ndarray:
+def silhouette_edges(mask: np.ndarray, count: np.ndarray, occlusion_px: int) -> np.ndarray:
     """[M,2] (col, row) edge points of ``mask`` ([H,W] bool; masks.edge_points) that are neither
-    on the image border nor within occlusion_px (pixels, chessboard distance) of ``others``
-    ([H,W] bool, the frame's other detections)."""
+    on the image border nor within occlusion_px (pixels, chessboard distance) of another of the
+    frame's detections: ``count`` [H,W] is how many of its masks cover each pixel, this one
+    included. Worked out in the mask's box: an edge point lies within a pixel of it, and what
+    lies within occlusion_px of that pixel within occlusion_px + 1 of it."""
     edges = masks.edge_points(mask)
-    if not others.any() or len(edges) == 0:
+    box = masks.box_of(mask, occlusion_px + 1)
+    if box is None or len(edges) == 0:
+        return edges
+    others = count[box] > mask[box]
+    if not others.any():
         return edges
     size = 2 * occlusion_px + 1
     near = cv2.dilate(others.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
@@ -90,6 +96,8 @@ def silhouette_edges(mask: np.ndarray, others: np.ndarray, occlusion_px: int) ->
     lo, hi = np.floor(edges).astype(np.int64), np.ceil(edges).astype(np.int64)
     h, w = mask.shape
     lo, hi = np.clip(lo, 0, [w - 1, h - 1]), np.clip(hi, 0, [w - 1, h - 1])
+    origin = np.array([box[1].start, box[0].start])
+    lo, hi = lo - origin, hi - origin
     return edges[~(near[lo[:, 1], lo[:, 0]] | near[hi[:, 1], hi[:, 0]])]
 
 
@@ -107,14 +115,22 @@ def frame_observations(drive: RawDrive, frame: int, rows: pd.DataFrame, track: P
     world = se3.apply(T_world_camera, p_cam)
     R = T_world_camera[:3, :3]
     frame_masks = [masks.mask_of(det) for _, det in rows.iterrows()]
-    count = np.sum(frame_masks, axis=0)
+    boxes = [masks.box_of(m) for m in frame_masks]
+    for (_, det), box in zip(rows.iterrows(), boxes):
+        if box is None:
+            raise ValueError(f"{drive.path}: frame {frame}, detection {int(det['detection'])}: field 'rle': "
+                             "expected a mask of at least one pixel, found an empty mask")
+    count = np.zeros((cam.height, cam.width), np.int32)  # masks covering each pixel, added box by box
+    for mask, box in zip(frame_masks, boxes):
+        count[box] += mask[box]
     out = []
-    for (_, det), mask in zip(rows.iterrows(), frame_masks):
+    for (_, det), mask, box in zip(rows.iterrows(), frame_masks, boxes):
         inside = visible & mask[row, col]
         idx = np.flatnonzero(inside)
         keep = depth_gate(p_cam[idx, 2], params)
-        edges = _subsample(silhouette_edges(mask, count > mask, params.occlusion_px), params.max_edge_points)
-        mr, mc = np.nonzero(mask)
+        edges = _subsample(silhouette_edges(mask, count, params.occlusion_px), params.max_edge_points)
+        mr, mc = np.nonzero(mask[box])
+        mr, mc = mr + box[0].start, mc + box[1].start
         centre = cam.rays(np.array([[mc.mean(), mr.mean()]]))[0]
         out.append(Observation(
             detection=int(det["detection"]), frame=frame, label=int(det["class"]),
