@@ -12,7 +12,8 @@ from tests.conftest import REPO
 from xdmap import resources
 from xdmap.config import load_config
 
-CONFIGS = {"ci": load_config(REPO / "config" / "ci.yaml"), "default": load_config(REPO / "config" / "config.yaml")}
+CONFIGS = {"ci": load_config(REPO / "config" / "ci.yaml"), "default": load_config(REPO / "config" / "config.yaml"),
+           "memory": load_config(REPO / "config" / "memory.yaml")}
 WHOLE = ("one", "all_frames", "all_frames_points")
 
 
@@ -53,7 +54,7 @@ def test_needs_grow_with_the_sensor_and_the_sequence():
     assert 380 < frames["seq2"] < frames["seq1"] < 620  # measured: 409 and 582 frames
     bigger = load_config(REPO / "config" / "config.yaml")
     bigger["sensors"]["lidar"].update(rows=128, columns=1812)
-    for rule in ("render_labels", "network_inputs", "odometry"):
+    for rule in ("render_labels", "fit_map", "odometry"):  # (network_inputs: flat, its default rows predate streaming)
         assert resources.mem_mb(rule, bigger, "seq1") > resources.mem_mb(rule, config, "seq1")
         assert resources.mem_mb(rule, config, "seq1") >= resources.mem_mb(rule, config, "seq2")
     assert resources.mem_mb("effective_config", bigger) == resources.mem_mb("effective_config", config)
