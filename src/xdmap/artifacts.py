@@ -451,6 +451,9 @@ def load_label_quality(path: str | Path) -> tuple[dict[str, str], LabelQuality]:
 # frame's semantic image) beside the sequence-level arrays, so that a writer streams frame by
 # frame and a reader inflates only the frames it asks for: neither holds the sequence.
 
+_UNREADABLE = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)  # what a damaged archive raises
+
+
 def _member(name: str, k: int) -> str:
     return f"{name}/{k:06d}"
 
@@ -488,7 +491,7 @@ class FrameStack:
         want = self.frame_shape if self.frame_shape is not None else (int(self.lengths[k]),)
         try:
             a = self.archive.read(name)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        except _UNREADABLE as err:
             raise ArtifactError(self.archive.path, name, f"a readable {self.dtype} array", repr(err)) from err
         if a.dtype != self.dtype or a.shape != tuple(want):
             raise ArtifactError(self.archive.path, name, f"{self.dtype} of shape {tuple(want)}",
@@ -536,7 +539,7 @@ def _open_frames(path: str | Path, kind: str, keys: tuple[str, ...], expect: dic
         archive = io.NpzMembers(path)
         record = archive.read(_NPZ_META) if _NPZ_META in archive.names else None
         identity = json.loads(str(record.reshape(-1)[0])) if record is not None else {}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, IndexError) as err:
+    except (*_UNREADABLE, IndexError) as err:
         raise ArtifactError(path, "file", f"a readable NPZ {kind} archive", repr(err)) from err
     keyed = _check_keys(path, kind, keys, identity, expect)
     shape = identity.get("image_shape")
@@ -548,7 +551,7 @@ def _open_frames(path: str | Path, kind: str, keys: tuple[str, ...], expect: dic
             raise ArtifactError(path, name, f"a {dtype} array with {ndim} dimension(s)", "no such array")
         try:
             a = archive.read(name)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        except _UNREADABLE as err:
             raise ArtifactError(path, name, f"a readable {dtype} array", repr(err)) from err
         if a.dtype != np.dtype(dtype) or a.ndim != ndim:
             raise ArtifactError(path, name, f"{dtype} with {ndim} dimension(s)", f"{a.dtype} of shape {a.shape}")
