@@ -38,8 +38,10 @@ def writing(folder: str | Path, task: str) -> Iterator[Callable[[int, Prediction
                 key = (seed, p.sequence)
                 counts[key] = counts.get(key, 0) + semantickitti.class_counts([p.semantic])
             else:
-                writer = panoptic.setdefault((seed, p.sequence), coco_panoptic.PanopticWriter(out))
-                writer.add(p.frame, p.semantic, p.instance)
+                key = (seed, p.sequence)
+                if key not in panoptic:  # one writer per (seed, sequence), made on its first frame
+                    panoptic[key] = coco_panoptic.PanopticWriter(out)
+                panoptic[key].add(p.frame, p.semantic, p.instance)
 
         yield add
         for writer in panoptic.values():
