@@ -23,7 +23,10 @@ include: "workflow/rules/poses.smk"
 include: "workflow/rules/mapping.smk"
 include: "workflow/rules/labels.smk"
 include: "workflow/rules/models.smk"
-include: "workflow/rules/studies.smk"
+# the studies simulate a sequence anew: a config of imported drives alone has none to offer
+if targets.simulated_sequences(config):
+
+    include: "workflow/rules/studies.smk"
 
 
 rule all:

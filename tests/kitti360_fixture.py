@@ -182,12 +182,14 @@ def cast(origin: np.ndarray, u: np.ndarray, objects: dict, z_ground: float) -> t
 HIT_NAMES = ("ground", "wall", "pole", "smallpole", "traffic_light", "sign")
 
 
-def sweep(frame_t: float, beams_deg: np.ndarray, objects: dict, z_ground: float) -> tuple[np.ndarray, dict]:
-    """[N,4] float32 points of one turn and their truth (ring, generating column, time, hit)."""
-    c = np.repeat(np.arange(GEN_COLUMNS), len(beams_deg))
-    ring = np.tile(np.arange(len(beams_deg)), GEN_COLUMNS)
-    t = frame_t + SWEEP_S * ((c + FIRING_PHASE) / GEN_COLUMNS - 0.5)
-    az = np.pi - 2 * np.pi * (c + FIRING_PHASE) / GEN_COLUMNS
+def sweep(frame_t: float, beams_deg: np.ndarray, objects: dict, z_ground: float, columns: int = GEN_COLUMNS
+          ) -> tuple[np.ndarray, dict]:
+    """[N,4] float32 points of one turn of ``columns`` firings and their truth (ring, generating
+    column, time, hit)."""
+    c = np.repeat(np.arange(columns), len(beams_deg))
+    ring = np.tile(np.arange(len(beams_deg)), columns)
+    t = frame_t + SWEEP_S * ((c + FIRING_PHASE) / columns - 0.5)
+    az = np.pi - 2 * np.pi * (c + FIRING_PHASE) / columns
     el = np.radians(beams_deg[ring])
     u_lidar = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
     T = vehicle_poses(t) @ (T_POSE_CAM00 @ np.linalg.inv(T_VELO_CAM00))
@@ -315,12 +317,16 @@ def write_boxes(root: Path, objects: dict) -> dict:
     return expected
 
 
-def write_fixture(root: str | Path, seed: int = 0) -> Kitti360Fixture:
-    """Write the fixture under root (the KITTI-360 folder); return what it encoded."""
+def write_fixture(root: str | Path, seed: int = 0, n_frames: int = N_FRAMES, columns: int = GEN_COLUMNS
+                  ) -> Kitti360Fixture:
+    """Write the fixture under root (the KITTI-360 folder); return what it encoded. A longer drive
+    (``n_frames`` > N_FRAMES, up to 60: the wall is 65 m ahead) poses every frame from 11 to the
+    last but one, and ``columns`` sets the firings per turn (a real HDL-64E has about 2,000)."""
     root = Path(root)
+    posed = POSED_FRAMES + tuple(range(11, n_frames - 1))
     rng = np.random.default_rng(seed)
     beams = HDL64E + rng.uniform(-0.08, 0.08, 64)
-    stamps = T0 + np.arange(N_FRAMES) * FRAME_NS
+    stamps = T0 + np.arange(n_frames) * FRAME_NS
     frame_t = seconds_of_day(stamps)
     oxts_stamps = stamps + OXTS_OFFSET_NS
     oxts_t = seconds_of_day(oxts_stamps)
@@ -332,15 +338,15 @@ def write_fixture(root: str | Path, seed: int = 0) -> Kitti360Fixture:
     (velo / "data").mkdir(parents=True)
     (velo / "timestamps.txt").write_text("".join(stamp(s) + "\n" for s in stamps))
     truth = {}
-    for k in range(N_FRAMES):
-        points, truth[k] = sweep(frame_t[k], beams, objects, z_ground)
+    for k in range(n_frames):
+        points, truth[k] = sweep(frame_t[k], beams, objects, z_ground, columns)
         points.tofile(velo / "data" / f"{k:010d}.bin")
 
     cam = root / "data_2d_raw" / DRIVE / "image_00"
     (cam / "data_rect").mkdir(parents=True)
     (cam / "timestamps.txt").write_text("".join(stamp(s + IMAGE_OFFSET_NS) + "\n" for s in stamps))
     u = np.linspace(0, 255, WIDTH, dtype=np.float64)
-    for k in range(N_FRAMES):
+    for k in range(n_frames):
         if k not in NO_IMAGE:
             image = np.stack([np.broadcast_to(u, (HEIGHT, WIDTH)), np.full((HEIGHT, WIDTH), 20.0 * k),
                               np.broadcast_to(np.linspace(0, 255, HEIGHT)[:, None], (HEIGHT, WIDTH))], axis=2)
@@ -349,17 +355,63 @@ def write_fixture(root: str | Path, seed: int = 0) -> Kitti360Fixture:
     poses = root / "data_poses" / DRIVE
     poses.mkdir(parents=True)
     T = vehicle_poses(frame_t)
-    (poses / "poses.txt").write_text("".join(f"{k} {fmt(T[k, :3])}\n" for k in POSED_FRAMES))
+    (poses / "poses.txt").write_text("".join(f"{k} {fmt(T[k, :3])}\n" for k in posed))
 
     fixture = Kitti360Fixture(root, DRIVE, beams, frame_t, oxts_t, truth, {}, z_ground)
     oxts = root / "data_poses_oxts" / DRIVE / "oxts"
     (oxts / "data").mkdir(parents=True)
     (oxts / "timestamps.txt").write_text("".join(stamp(s) + "\n" for s in oxts_stamps))
     rows = oxts_rows(oxts_t, fixture.T_world_mercator)
-    for k in range(N_FRAMES):
+    for k in range(n_frames):
         if k not in NO_OXTS:
             values = [f"{v:.12f}" for v in rows[k, :2]] + [f"{v:.10g}" for v in rows[k, 2:25]] \
                 + [str(int(v)) for v in rows[k, 25:]]
             (oxts / "data" / f"{k:010d}.txt").write_text(" ".join(values) + "\n")
     fixture.objects = write_boxes(root, objects)
     return fixture
+
+
+# --------------------------------------------------------------------------- camera masks
+
+MASK_CLASSES = {"pole": (1, 3), "smallpole": (1, 1), "traffic_light": (2, 7), "sign": (3, 2)}
+"""Hit name -> (our class: 1 pole, 2 traffic light, 3 traffic sign; the object's instance)."""
+
+
+def camera_hits(frame: int) -> np.ndarray:
+    """[HEIGHT, WIDTH] hit name index (HIT_NAMES) of each pixel of the rectified camera 00 at a
+    frame's image time, cast into the scene: the masks a perfect detector would give."""
+    objects = scene(START_XYZ[2] - IMU_HEIGHT_M)
+    t = seconds_of_day(T0 + frame * FRAME_NS + IMAGE_OFFSET_NS)
+    T_vehicle_camera = T_POSE_CAM00.copy()
+    T_vehicle_camera[:3, :3] = T_POSE_CAM00[:3, :3] @ R_RECT_00.T
+    T = vehicle_poses(np.array([t]))[0] @ T_vehicle_camera
+    v, u = np.mgrid[0:HEIGHT, 0:WIDTH]
+    K = P_RECT_00[:, :3]
+    rays = np.stack([(u.ravel() - K[0, 2]) / K[0, 0], (v.ravel() - K[1, 2]) / K[1, 1], np.ones(u.size)], axis=1)
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    origin = np.broadcast_to(T[:3, 3], rays.shape)
+    _, hit = cast(origin, rays @ T[:3, :3].T, objects, START_XYZ[2] - IMU_HEIGHT_M)
+    return hit.reshape(HEIGHT, WIDTH)
+
+
+def write_masks(out: str | Path, frames=range(N_FRAMES)) -> dict[int, dict[str, int]]:
+    """COCO panoptic masks of the fixture's images (``out``/panoptic.json and ``out``/panoptic/),
+    as detector.kind imported reads them; returns per frame the pixels of each object in view."""
+    from xdmap.formats.coco_panoptic import PanopticWriter
+
+    writer = PanopticWriter(Path(out))
+    seen = {}
+    for frame in frames:
+        if frame in NO_IMAGE:
+            continue
+        hit = camera_hits(frame)
+        semantic, instance = np.zeros(hit.shape, np.uint8), np.zeros(hit.shape, np.int64)
+        seen[frame] = {}
+        for name, (label, inst) in MASK_CLASSES.items():
+            mask = hit == HIT_NAMES.index(name)
+            semantic[mask], instance[mask] = label, inst
+            if mask.any():
+                seen[frame][name] = int(mask.sum())
+        writer.add(frame, semantic, instance)
+    writer.close()
+    return seen

@@ -13,7 +13,7 @@ def _raw(name="ci"):
     return yaml.safe_load((REPO / "config" / f"{name}.yaml").read_text())
 
 
-@pytest.mark.parametrize("name", ["config", "ci", "paper"])
+@pytest.mark.parametrize("name", ["config", "ci", "paper", "memory", "kitti360"])
 def test_shipped_configs_are_valid(name):
     cfg = load_config(REPO / "config" / f"{name}.yaml")
     assert cfg["profile"] == name if name != "config" else cfg["profile"] == "default"
@@ -169,3 +169,87 @@ def test_sorting_the_keys_keeps_the_config_and_orders_every_mapping():
     assert list(cfg) == sorted(cfg) and list(cfg["sensors"]["lidar"]) == sorted(cfg["sensors"]["lidar"])
     assert [a["name"] for a in cfg["split"]["test_areas"]] == [a["name"] for a in before["split"]["test_areas"]]
     assert list(cfg["split"]["test_areas"][0]) == sorted(cfg["split"]["test_areas"][0])
+
+
+# ------------------------------------------------------------------ imported (KITTI-360) sequences
+
+def _real(**edit):
+    """config/kitti360.yaml with its one sequence's spec updated by ``edit``."""
+    cfg = _raw("kitti360")
+    cfg["sequences"]["k360_00"].update(edit)
+    return cfg
+
+
+def test_an_imported_sequence_keeps_its_keys_and_gets_no_simulated_defaults():
+    cfg = validate_config(_real())
+    spec = cfg["sequences"]["k360_00"]
+    assert spec["source"] == "kitti360" and "speed_mps" not in spec and "route" not in spec
+    assert spec["kitti360"] == {"root": "data/KITTI-360", "drive": "2013_05_28_drive_0000_sync", "columns": 2048,
+                                "first": None, "last": None}
+    assert validate_config(_raw("ci"))["sequences"]["ci_a"]["source"] == "simulated"
+
+
+@pytest.mark.parametrize("edit, message", [
+    ({"route": [[0, 0], [1, 0]]}, "sequences.k360_00.route: a simulated sequence's key"),
+    ({"speed_mps": 10}, "sequences.k360_00.speed_mps: a simulated sequence's key"),
+    ({"kitti360": None}, "sequences.k360_00.kitti360: expected the KITTI-360 folder"),
+    ({"kitti360": {"root": "x", "drive": "2013_05_28_drive_0000_sync", "first": 9, "last": 3}},
+     "sequences.k360_00.kitti360.last: expected >= first (9), found 3"),
+    ({"kitti360": {"root": "x", "drive": "drive_0000"}}, "sequences.k360_00.kitti360.drive"),
+])
+def test_an_imported_sequence_with_a_wrong_key_is_refused_naming_it(edit, message):
+    cfg = _real(**edit)
+    if edit.get("kitti360", 0) is None:
+        del cfg["sequences"]["k360_00"]["kitti360"]
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        validate_config(cfg)
+
+
+def test_a_simulated_sequence_needs_a_route_and_no_kitti360_drive():
+    cfg = _raw("ci")
+    del cfg["sequences"]["ci_a"]["route"]
+    with pytest.raises(ConfigError, match="sequences.ci_a.route: expected the junctions"):
+        validate_config(cfg)
+    cfg = _raw("ci")
+    cfg["sequences"]["ci_a"]["kitti360"] = {"root": "x", "drive": "2013_05_28_drive_0000_sync"}
+    with pytest.raises(ConfigError, match="sequences.ci_a.kitti360: expected no KITTI-360 drive"):
+        validate_config(cfg)
+
+
+def test_what_real_drives_lack_is_refused_with_the_reason():
+    cases = []
+    cfg = _real()
+    cfg["detector"] = {"kind": "simulated"}
+    cases.append((cfg, "detector.kind: 'simulated' needs the synthetic truth"))
+    cfg = _real()
+    cfg["sensors"]["frame_rate_hz"] = 5
+    cases.append((cfg, "sensors.frame_rate_hz: expected 10, KITTI-360's rate"))
+    cfg = _real()
+    cfg["training"]["semantic3d"]["variants"] = ["xdmap_r50_f10_mc"]
+    cases.append((cfg, "training.semantic3d.variants: models are evaluated against per-point truth"))
+    cfg = _real(city="tiny")
+    cfg["cities"] = _raw("ci")["cities"]
+    cases.append((cfg, "sequences.k360_00.city: 'tiny' is a synthetic city"))
+    for cfg, message in cases:
+        with pytest.raises(ConfigError, match=message):
+            validate_config(cfg)
+
+
+def test_test_areas_may_name_the_world_of_imported_drives_and_training_needs_one():
+    cfg = _real()
+    cfg["split"]["test_areas"] = [{"name": "north", "city": "karlsruhe", "polygon": [[0, 0], [10, 0], [10, 10]]}]
+    validate_config(cfg)
+    cfg["split"]["test_areas"][0]["city"] = "paris"
+    with pytest.raises(ConfigError, match="split.test_areas.0.city: unknown city 'paris' .expected one of: karlsruhe"):
+        validate_config(cfg)
+    cfg = _raw("ci")
+    cfg["split"]["test_areas"] = []
+    with pytest.raises(ConfigError, match="split.test_areas: models are trained, but no test area"):
+        validate_config(cfg)
+
+
+def test_kitti360_rate_is_the_importers():
+    from xdmap.config import KITTI360_RATE_HZ
+    from xdmap.drive.kitti360 import FRAME_RATE_HZ
+
+    assert KITTI360_RATE_HZ == FRAME_RATE_HZ

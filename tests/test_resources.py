@@ -98,3 +98,28 @@ def test_a_map_fitted_in_worker_processes_gets_their_memory():
     config["mapping"]["threads"] = 4
     assert resources.mem_mb("fit_map", config, "seq1") - one >= 4 * 256 - resources.MEM_STEP_MB
     assert resources.workers_mb("render_labels", config) == 0.0
+
+
+def test_an_imported_sequence_is_sized_by_its_scans_in_the_download_and_kitti360s_sensor(tmp_path):
+    config = load_config(REPO / "config" / "kitti360.yaml")
+    spec = config["sequences"]["k360_00"]["kitti360"]
+    data = tmp_path / "data_3d_raw" / spec["drive"] / "velodyne_points" / "data"
+    data.mkdir(parents=True)
+    for frame in (3, 4, 5, 9, 20):
+        (data / f"{frame:010d}.bin").write_bytes(b"")
+    (data / "notes.txt").write_text("not a scan")
+    spec.update(root=str(tmp_path), first=4, last=9)
+    resources.kitti360_scans.cache_clear()
+    assert resources.frames_of(config, "k360_00") == 3.0
+    spec.update(first=None, last=None)
+    assert resources.frames_of(config, "k360_00") == 5.0
+    spec["root"] = str(tmp_path / "elsewhere")  # not downloaded yet: the import names what is missing
+    assert resources.frames_of(config, "k360_00") == 0.0
+    assert resources.sensor_sizes(config, "k360_00") == (64 * 2048, 1408 * 376) == resources.sensor_sizes(config)
+    spec.update(root=str(tmp_path), first=4, last=9)
+    longer = load_config(REPO / "config" / "kitti360.yaml")
+    longer["sequences"]["k360_00"]["kitti360"].update(root=str(tmp_path))
+    # the import's time grows with the scans (5 against 3), its memory is one scan's
+    time, memory = (lambda c: resources._sizes(c, "import_kitti360", "k360_00")[1]), \
+        (lambda c: resources._sizes(c, "import_kitti360", "k360_00")[0])
+    assert time(longer) == pytest.approx(time(config) * 5 / 3) and memory(longer) == memory(config) > 0

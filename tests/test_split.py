@@ -94,6 +94,18 @@ def test_an_empty_split_fails(xs, missing):
         check_split({"a": table}, 100.0)
 
 
+def test_without_test_areas_every_frame_trains_and_the_check_passes():
+    table = split_sequence("a", "town", _poses(np.arange(0.0, 100.0, 2.0)), [], 100.0, eval_every=5)
+    assert (table["split"] == TRAIN).all() and not table["evaluate"].any()
+    check = check_split({"a": table}, 100.0, test_areas=False)
+    assert check["cities"]["town"][TRAIN] == 50 and check["cities"]["town"]["min_train_test_m"] is None
+    with pytest.raises(SplitError, match="no test frames"):  # areas given but missed: still an error
+        check_split({"a": table}, 100.0)
+    nothing = table.assign(split=TEST)
+    with pytest.raises(SplitError, match="no train frames"):
+        check_split({"a": nothing}, 100.0, test_areas=False)
+
+
 def _map(xy, cls):
     rows = []
     for k, ((x, y), c) in enumerate(zip(xy, cls)):

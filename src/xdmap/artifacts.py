@@ -12,6 +12,7 @@ and what was found. Aggregating rules pair their inputs by that recorded identit
 |---------------------------------------|----------------------------|----------------------------|
 | config.yaml                           | save_config                | (people; config.load_config) |
 | cities/{city}/                        | save_city                  | load_city                  |
+| {seq}/import.json (imported drives)   | KITTI360_IMPORT.save       | KITTI360_IMPORT.load       |
 | {seq}/drive_summary.json              | DRIVE_SUMMARY.save         | DRIVE_SUMMARY.load         |
 | {seq}/detections.parquet              | DETECTIONS.save            | DETECTIONS.load            |
 | {seq}/poses.parquet                   | POSES.save                 | load_poses                 |
@@ -382,6 +383,9 @@ DRIVE_SUMMARY = RecordArtifact("drive_summary", ("n_frames", "duration_s", "n_po
 POSE_QUALITY = RecordArtifact("pose_quality", ("frames", "length_m", "ate_trans_rmse_m", "rpe_pairs",
                                                "rpe_trans_rmse_m", "rpe_rot_rmse_deg"))
 SPLIT_CHECK = RecordArtifact("split_check", ("min_distance_m", "cities", "sequences"), keys=())
+KITTI360_IMPORT = RecordArtifact("kitti360_import", ("drive", "frames", "first_frame", "last_frame",
+                                                     "interpolated_poses", "left_out", "sweep_period_s",
+                                                     "gnss_pairs", "gnss_rms_m", "objects"))
 
 
 def load_records(artifact: RecordArtifact, paths: Iterable[str | Path]) -> dict[str, dict]:

@@ -22,6 +22,9 @@ import yaml
 
 from xdmap.variants import Variant
 
+KITTI360_RATE_HZ = 10.0
+"""KITTI-360's scan rate (xdmap.drive.kitti360.FRAME_RATE_HZ; a test keeps them equal)."""
+
 PAPER_BUFFER_M = 100.0
 """The paper's split buffer (m); a shorter split.buffer_m needs split.allow_train_near_test."""
 
@@ -69,21 +72,86 @@ def load_schema(path: str | Path | None = None) -> dict:
 def validate_config(config: dict[str, Any], schema: dict | None = None, source: str = "config") -> dict[str, Any]:
     """Validate ``config`` in place, filling defaults; raise ConfigError naming the key path.
 
-    Beyond the schema, checks the cross references: sequences name existing cities, test
-    areas name existing cities, route junctions lie on the city grid.
+    Beyond the schema, checks each sequence's source (simulated: a route; kitti360: a drive, and
+    what real drives lack) and the cross references: simulated sequences name existing cities,
+    test areas name a city or an imported world, route junctions lie on the city grid.
     """
     schema = load_schema() if schema is None else schema
+    given = _given_sequence_keys(config)
     validator_class = _with_defaults(jsonschema.validators.validator_for(schema))
     errors = sorted(validator_class(schema).iter_errors(config), key=lambda e: list(map(str, e.absolute_path)))
     if errors:
         raise ConfigError(f"{source}: " + "\n  ".join(_describe(e) for e in errors))
+    _check_sources(config, given, source)
     _check_references(config, source)
     return config
 
 
+SIMULATED_ONLY = ("route", "speed_mps")
+"""The keys of a sequence that only a simulated one reads."""
+
+
+def _given_sequence_keys(config: dict) -> dict[str, set]:
+    """The keys each sequence sets itself, before the schema's defaults fill the rest."""
+    seqs = config.get("sequences") if isinstance(config, dict) else None
+    return {n: set(s) for n, s in seqs.items() if isinstance(s, dict)} if isinstance(seqs, dict) else {}
+
+
+def imported_sequences(config: dict) -> list[str]:
+    """The sequences of a validated config that are imported (source kitti360), in order."""
+    return [n for n, s in config["sequences"].items() if s["source"] == "kitti360"]
+
+
+def _check_sources(config: dict, given: dict[str, set], source: str) -> None:
+    """Each sequence has the keys of its source and no other's; imported drives are real: no
+    synthetic truth for the simulated detector or the models' evaluation, and KITTI-360's 10 Hz."""
+    imported = imported_sequences(config)
+    for name, seq in config["sequences"].items():
+        key = f"{source}: sequences.{name}"
+        if seq["source"] == "kitti360":
+            if "kitti360" not in seq:
+                raise ConfigError(f"{key}.kitti360: expected the KITTI-360 folder and drive (root, drive) of a "
+                                  "kitti360 sequence")
+            stray = sorted(given.get(name, set()) & set(SIMULATED_ONLY))
+            if stray:
+                raise ConfigError(f"{key}.{stray[0]}: a simulated sequence's key (expected none of "
+                                  f"{', '.join(SIMULATED_ONLY)} where source is kitti360)")
+            seq.pop("speed_mps")  # the schema's default; an imported drive has its own speed
+            first, last = seq["kitti360"]["first"], seq["kitti360"]["last"]
+            if first is not None and last is not None and last < first:
+                raise ConfigError(f"{key}.kitti360.last: expected >= first ({first}), found {last}")
+        else:
+            if "kitti360" in seq:
+                raise ConfigError(f"{key}.kitti360: expected no KITTI-360 drive where source is simulated "
+                                  "(set source: kitti360 to import it)")
+            if "route" not in seq:
+                raise ConfigError(f"{key}.route: expected the junctions a simulated sequence drives through")
+    if not imported:
+        return
+    names = ", ".join(imported)
+    if config["detector"]["kind"] == "simulated":
+        raise ConfigError(f"{source}: detector.kind: 'simulated' needs the synthetic truth that the imported "
+                          f"sequences ({names}) lack (expected mask2former or imported)")
+    if config["sensors"]["frame_rate_hz"] != KITTI360_RATE_HZ:
+        raise ConfigError(f"{source}: sensors.frame_rate_hz: expected {KITTI360_RATE_HZ:g}, KITTI-360's rate "
+                          f"(sequences {names} are imported; the label variants' rates are fractions of it), "
+                          f"found {config['sensors']['frame_rate_hz']:g}")
+    for task in ("semantic2d", "panoptic2d", "semantic3d"):
+        if config["training"][task]["variants"]:
+            raise ConfigError(f"{source}: training.{task}.variants: models are evaluated against per-point truth, "
+                              f"which the imported sequences ({names}) lack (expected [] in a config with "
+                              "kitti360 sequences)")
+
+
 def _check_references(config: dict, source: str) -> None:
     cities = config["cities"]
+    worlds = {s["city"] for s in config["sequences"].values() if s["source"] == "kitti360"}
     for name, seq in config["sequences"].items():
+        if seq["source"] == "kitti360":
+            if seq["city"] in cities:
+                raise ConfigError(f"{source}: sequences.{name}.city: '{seq['city']}' is a synthetic city (expected "
+                                  "a name of the real world frame of an imported sequence, not a key of cities)")
+            continue
         if seq["city"] not in cities:
             raise ConfigError(f"{source}: sequences.{name}.city: unknown city '{seq['city']}' (expected one of: {', '.join(cities)})")
         grid = cities[seq["city"]]["grid"]
@@ -95,8 +163,9 @@ def _check_references(config: dict, source: str) -> None:
                 )
     names = set()
     for k, area in enumerate(config["split"]["test_areas"]):
-        if area["city"] not in cities:
-            raise ConfigError(f"{source}: split.test_areas.{k}.city: unknown city '{area['city']}' (expected one of: {', '.join(cities)})")
+        if area["city"] not in cities and area["city"] not in worlds:
+            known = ", ".join([*cities, *sorted(worlds)])
+            raise ConfigError(f"{source}: split.test_areas.{k}.city: unknown city '{area['city']}' (expected one of: {known})")
         if area["name"] in names:
             raise ConfigError(f"{source}: split.test_areas.{k}.name: '{area['name']}' names an earlier test area too "
                               "(expected a name per area: the split and its tables are keyed by it)")
@@ -161,6 +230,9 @@ def _check_training(config: dict, source: str) -> None:
                               "(expected variants that are rendered)")
         if len(set(variants)) != len(variants):
             raise ConfigError(f"{source}: training.{task}.variants: a variant is listed twice ({variants})")
+    if trained and not config["split"]["test_areas"]:
+        raise ConfigError(f"{source}: split.test_areas: models are trained, but no test area holds frames to "
+                          "evaluate them on (expected at least one area, or no training variants)")
     if trained and training["reference_variant"] not in rendered:
         raise ConfigError(f"{source}: training.reference_variant: '{training['reference_variant']}' not in "
                           "labels.variants (expected the XD-MAP variant whose test-frame labels are the reference)")

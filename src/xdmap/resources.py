@@ -44,6 +44,7 @@ SIZES = {
     "effective_config": ("one", "one"),
     "build_city": ("one", "one"),
     "simulate_drive": ("scan", "frames_scan"),
+    "import_kitti360": ("scan", "frames_scan"),
     "check_drive": ("scan", "frames_scan"),
     "plot_city": ("one", "one"),
     "detect": ("pixels", "frames_pixels"),
@@ -75,16 +76,42 @@ SIZES = {
 
 
 def frames_of(config: dict, seq: str) -> float:
-    """Frames a sequence's drive will have, from its route on the grid, speed and the frame rate."""
+    """Frames a sequence's drive will have: a simulated one's from its route on the grid, speed and
+    the frame rate; an imported one's are the scans of its range in the download."""
     spec = config["sequences"][seq]
+    if spec.get("source", "simulated") == "kitti360":
+        k = spec["kitti360"]
+        return float(kitti360_scans(k["root"], k["drive"], k.get("first"), k.get("last")))
     block = config["cities"][spec["city"]]["grid"]["block_m"]
     route = np.asarray(spec["route"], dtype=np.float64)
     length = float(np.abs(np.diff(route, axis=0)).sum()) * block
     return ROUTE_FACTOR * length / spec["speed_mps"] * config["sensors"]["frame_rate_hz"]
 
 
-def sensor_sizes(config: dict) -> tuple[int, int]:
-    """(LiDAR points per scan, camera pixels) of a config."""
+@lru_cache(maxsize=None)
+def kitti360_scans(root: str, drive: str, first: int | None, last: int | None) -> int:
+    """Scans (data_3d_raw/{drive}/velodyne_points/data/*.bin) of a KITTI-360 download within
+    [first, last]; 0 where the folder is missing (the import then names it)."""
+    folder = Path(root) / "data_3d_raw" / drive / "velodyne_points" / "data"
+    if not folder.is_dir():
+        return 0
+    lo, hi = first if first is not None else 0, last if last is not None else np.iinfo(np.int64).max
+    return sum(1 for p in folder.iterdir() if p.suffix == ".bin" and p.stem.isdigit() and lo <= int(p.stem) <= hi)
+
+
+KITTI360_SENSOR = (64, 1408 * 376)
+"""The HDL-64E's beams and the pixels of the rectified camera 00 (perspective.txt S_rect_00)."""
+
+
+def sensor_sizes(config: dict, seq: str | None = None) -> tuple[int, int]:
+    """(LiDAR points per scan, camera pixels) of a sequence (an imported one's are KITTI-360's, at
+    its columns), or the largest of every sequence's where ``seq`` is None."""
+    if seq is None:
+        sizes = [sensor_sizes(config, s) for s in config["sequences"]]
+        return max(p for p, _ in sizes), max(x for _, x in sizes)
+    spec = config["sequences"][seq]
+    if spec.get("source", "simulated") == "kitti360":
+        return KITTI360_SENSOR[0] * spec["kitti360"]["columns"], KITTI360_SENSOR[1]
     lidar, camera = config["sensors"]["lidar"], config["sensors"]["camera"]
     rows = len(lidar["elevations_deg"]) if lidar["elevations_deg"] is not None else lidar["rows"]
     return rows * lidar["columns"], camera["width"] * camera["height"]
@@ -143,7 +170,7 @@ def chunk_frames(config: dict, frames: float) -> float:
 
 
 def _sizes(config: dict, rule: str, seq: str | None) -> tuple[float, float]:
-    points, pixels = sensor_sizes(config)
+    points, pixels = sensor_sizes(config, seq)
     all_frames = sum(frames_of(config, s) for s in config["sequences"])
     frames = frames_of(config, seq) if seq is not None else all_frames
     if rule in PER_CHUNK:
@@ -192,7 +219,6 @@ def measure_run(results: str | Path, label: str) -> pd.DataFrame:
 
     results = Path(results)
     config = yaml.safe_load((results / "config.yaml").read_text())
-    points, pixels = sensor_sizes(config)
     frames = {s: artifacts.DRIVE_SUMMARY.load(results / s / "drive_summary.json", sequence=s)["n_frames"]
               for s in config["sequences"]}
     rows = []
@@ -203,6 +229,7 @@ def measure_run(results: str | Path, label: str) -> pd.DataFrame:
         seq = next((p for p in parts[1:] if p in frames), None)
         bench = pd.read_csv(path, sep="\t")
         n = frames[seq] if seq else sum(frames.values())
+        points, pixels = sensor_sizes(config, seq)
         rows.append({"rule": parts[0], "config": label, "job": "/".join(parts[1:]) or parts[0],
                      "frames": chunk_frames(config, n) if parts[0] in PER_CHUNK else n,
                      "all_frames": sum(frames.values()),

@@ -111,13 +111,16 @@ def frames_used(split: pd.DataFrame, frame_rate_hz: float, rate_hz: float) -> li
     return sorted(set(train) | set(split.loc[split["evaluate"], "frame"].astype(int)))
 
 
-def check_split(splits: dict[str, pd.DataFrame], min_distance_m: float) -> dict:
+def check_split(splits: dict[str, pd.DataFrame], min_distance_m: float, test_areas: bool = True) -> dict:
     """Check the splits of every sequence together (SplitError on leakage or an empty split) and
     return the record of the check (artifacts.SPLIT_CHECK): frames per split and city, and the
-    measured least distance of a train frame to a test frame of the city."""
+    measured least distance of a train frame to a test frame of the city. Without test areas
+    (``test_areas`` False: a config that trains no model) every frame trains, by design."""
     table = pd.concat(list(splits.values()), ignore_index=True)
     counts = {s: int((table["split"] == s).sum()) for s in (TRAIN, TEST, BUFFER)}
-    for s in (TRAIN, TEST):
+    if not test_areas:
+        log.info("split: no test areas (split.test_areas is empty): all %d frames are training frames", counts[TRAIN])
+    for s in (TRAIN, TEST) if test_areas else (TRAIN,):
         if counts[s] == 0:
             raise SplitError(f"split: no {s} frames (counts {counts}); move or resize split.test_areas "
                              f"or split.buffer_m so that both train and test hold frames")

@@ -3,6 +3,8 @@ targets, the label figures' sequence and variants, and the per-city selections."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 FIGURE_VARIANTS = ("xdmap_r50_f10_mc", "b1_r50_f10_mc", "b2_r50_f10_mc")
 
 
@@ -22,18 +24,74 @@ def sort_keys(node):
 
 
 def figure_sequence(config: dict) -> str:
-    """The sequence of the label figures: the first one."""
-    return next(iter(config["sequences"]))
+    """The sequence of the label figures: the first simulated one (they show the truth)."""
+    return simulated_sequences(config)[0]
+
+
+def simulated_sequences(config: dict) -> list[str]:
+    """The sequences with the whole synthetic truth (true poses, per-point labels, camera ids): those
+    that the pose, reprojection and label quality, the breakdown and the label figures score."""
+    return [s for s, spec in config["sequences"].items() if spec["source"] == "simulated"]
+
+
+def imported_sequences(config: dict) -> list[str]:
+    """The sequences imported from KITTI-360 (rule import_kitti360)."""
+    return [s for s, spec in config["sequences"].items() if spec["source"] == "kitti360"]
+
+
+def scored_sequences(config: dict) -> list[str]:
+    """The sequences whose map is scored (rule map_quality): the simulated ones, and the imported
+    ones whose download holds the drive's 3D boxes (data_3d_bboxes), which the import turns into
+    truth/objects.parquet; an imported drive without them has no objects to score against."""
+    from xdmap.drive.kitti360 import Layout
+
+    def boxed(spec: dict) -> bool:
+        return Layout(Path(spec["kitti360"]["root"]), spec["kitti360"]["drive"]).boxes is not None
+
+    return [s for s, spec in config["sequences"].items() if spec["source"] == "simulated" or boxed(spec)]
+
+
+def unscored_messages(config: dict) -> list[str]:
+    """Why an imported sequence's map is not scored (one message per sequence left out)."""
+    scored = set(scored_sequences(config))
+    return [f"{s}: no data_3d_bboxes/{{train_full,train}}/{config['sequences'][s]['kitti360']['drive']}.xml under "
+            f"{config['sequences'][s]['kitti360']['root']}: its map is not scored (map_quality)"
+            for s in imported_sequences(config) if s not in scored]
+
+
+def kitti360_sources(config: dict, seq: str) -> dict[str, str]:
+    """The files and folders of a KITTI-360 download that a sequence's import reads (its rule's
+    inputs: Snakemake names the one that is missing)."""
+    from xdmap.drive.kitti360 import Layout
+
+    spec = config["sequences"][seq]["kitti360"]
+    layout = Layout(Path(spec["root"]), spec["drive"])
+    out = {"calibration": f"{spec['root']}/calibration", "scans": f"{spec['root']}/data_3d_raw/{spec['drive']}",
+           "images": f"{spec['root']}/data_2d_raw/{spec['drive']}", "poses": f"{spec['root']}/{layout.poses}"}
+    if layout.boxes is not None:
+        out["boxes"] = f"{spec['root']}/{layout.boxes}"
+    return out
 
 
 def figure_variants(config: dict) -> list[str]:
-    """The variants the label figures show (empty: no label figures)."""
+    """The variants the label figures show (empty: no label figures, as without a simulated sequence)."""
     variants = config["labels"]["variants"]
-    return [v for v in FIGURE_VARIANTS if v in variants] if FIGURE_VARIANTS[0] in variants else []
+    if not simulated_sequences(config) or FIGURE_VARIANTS[0] not in variants:
+        return []
+    return [v for v in FIGURE_VARIANTS if v in variants]
+
+
+def label_figure_inputs(config: dict) -> dict[str, object]:
+    """The label figures' drive, poses and labels (empty where there are no label figures)."""
+    if not figure_variants(config):
+        return {}
+    seq = figure_sequence(config)
+    return {"drive": f"results/drives/{seq}", "poses": f"results/{seq}/poses.parquet",
+            "labels": [f"results/labels/{v}/{seq}/labels.npz" for v in figure_variants(config)]}
 
 
 def sequences_in_city(config: dict, city: str) -> list[str]:
-    return [s for s, spec in config["sequences"].items() if spec["city"] == city]
+    return [s for s, spec in config["sequences"].items() if spec["city"] == city and spec["source"] == "simulated"]
 
 
 def test_areas(config: dict, city: str) -> list[dict]:
@@ -42,19 +100,28 @@ def test_areas(config: dict, city: str) -> list[dict]:
 
 
 def final_targets(config: dict) -> list[str]:
-    seqs = list(config["sequences"])
+    """Every output of ``all``. What needs the synthetic truth (pose, reprojection and label quality,
+    the breakdown, the label figures) covers the simulated sequences and is left out without one;
+    the map quality covers the scored ones (:func:`scored_sequences`)."""
+    seqs, simulated, scored = list(config["sequences"]), simulated_sequences(config), scored_sequences(config)
     targets = ["results/config.yaml"]
+    targets += [f"results/{seq}/import.json" for seq in imported_sequences(config)]
     targets += [f"results/{seq}/drive_summary.json" for seq in seqs]
     targets += [f"results/figures/city_{city}.png" for city in config["cities"]]
     targets += [f"results/{seq}/detections.parquet" for seq in seqs]
-    targets += ["results/tables/pose_quality.csv", "results/split_check.json", "results/figures/split.png"]
+    targets += ["results/tables/pose_quality.csv"] if simulated else []
+    targets += ["results/split_check.json", "results/figures/split.png"]
     targets += [f"results/{seq}/{name}" for seq in seqs for name in ("map.parquet", "map.ply")]
-    targets += [f"results/figures/reprojection_{seq}.png" for seq in seqs]
-    targets += ["results/tables/map_quality.csv", "results/tables/table1.csv", "results/tables/reprojection.csv"]
-    targets += ["results/tables/label_quality.csv"]
-    if config["evaluation"]["breakdown_variants"]:
+    targets += [f"results/figures/reprojection_{seq}.png" for seq in simulated]
+    targets += ["results/tables/map_quality.csv"] if scored else []
+    targets += ["results/tables/table1.csv"]
+    targets += ["results/tables/reprojection.csv", "results/tables/label_quality.csv"] if simulated else []
+    if config["evaluation"]["breakdown_variants"] and simulated:
         targets += ["results/tables/label_by_distance.csv", "results/tables/label_losses.csv",
                     "results/figures/label_breakdown.png"]
+    # a simulated sequence's labels are all scored (label_quality); an imported one's are asked for
+    targets += [f"results/labels/{v}/{seq}/labels.npz" for v in config["labels"]["variants"]
+                for seq in imported_sequences(config)]
     targets += [f"results/exports/{v}/{seq}" for v in config["labels"]["export"] for seq in seqs]
     targets += [f"results/inputs/{mc}/{seq}/inputs.npz" for mc in ("mc", "nomc") for seq in seqs]
     if figure_variants(config):

@@ -13,12 +13,22 @@ ENV = "../../envs/xdmap.yaml"
 
 wildcard_constraints:
     seq="|".join(config["sequences"]),
-    city="|".join(config["cities"]),
+    city="|".join(config["cities"]) or "(?!)",
     variant="|".join(config["labels"]["variants"]),
     mc="mc|nomc",
     task="|".join(targets.TASKS),
     seed=r"\d+",
     scatteritem=r"\d+-of-\d+",
+
+
+# a sequence's drive is simulated or imported, by its source: one rule per source may make it
+NONE = "(?!)"  # a pattern that matches nothing, for a source no sequence has
+SIMULATED = "|".join(targets.simulated_sequences(config)) or NONE
+IMPORTED = "|".join(targets.imported_sequences(config)) or NONE
+# the sequences whose map is scored against objects: simulated, or imported with 3D boxes
+SCORED = targets.scored_sequences(config)
+for message in targets.unscored_messages(config):
+    logger.warning(message)
 
 
 def final_targets():
@@ -54,6 +64,10 @@ def city_spec(wildcards):
 
 def sequence_spec(wildcards):
     return config["sequences"][wildcards.seq]
+
+
+def kitti360_sources(wildcards):
+    return targets.kitti360_sources(config, wildcards.seq)
 
 
 def test_areas_of_city(wildcards):
@@ -93,6 +107,10 @@ def training_runtime(wildcards):
 
 def training_gpus(wildcards):
     return 1 if config["training"]["device"] == "cuda" else 0
+
+
+def label_figure_inputs(wildcards):
+    return targets.label_figure_inputs(config)
 
 
 def prediction_figure_inputs(wildcards):

@@ -53,7 +53,7 @@ rule label_table:
         quality=expand(
             "results/labels/{variant}/{seq}/quality.json",
             variant=config["labels"]["variants"],
-            seq=config["sequences"],
+            seq=targets.simulated_sequences(config),
         ),
     output:
         csv=report(
@@ -107,12 +107,12 @@ rule label_breakdown_table:
         distance=expand(
             "results/labels/{variant}/{seq}/breakdown_distance.parquet",
             variant=config["evaluation"]["breakdown_variants"],
-            seq=config["sequences"],
+            seq=targets.simulated_sequences(config),
         ),
         losses=expand(
             "results/labels/{variant}/{seq}/breakdown_losses.parquet",
             variant=config["evaluation"]["breakdown_variants"],
-            seq=config["sequences"],
+            seq=targets.simulated_sequences(config),
         ),
     output:
         distance_csv=report(
@@ -168,13 +168,7 @@ rule export_labels:
 
 rule label_figures:
     input:
-        drive=f"results/drives/{targets.figure_sequence(config)}",
-        poses=f"results/{targets.figure_sequence(config)}/poses.parquet",
-        labels=expand(
-            "results/labels/{variant}/{seq}/labels.npz",
-            variant=targets.figure_variants(config),
-            seq=targets.figure_sequence(config),
-        ),
+        unpack(label_figure_inputs),
     output:
         overlay=report(
             "results/figures/label_overlays.png",

@@ -54,10 +54,10 @@ rule map_quality:
 rule map_table:
     input:
         counts=expand(
-            "results/{seq}/map_quality_counts.parquet", seq=config["sequences"]
+            "results/{seq}/map_quality_counts.parquet", seq=SCORED
         ),
         errors=expand(
-            "results/{seq}/map_quality_errors.parquet", seq=config["sequences"]
+            "results/{seq}/map_quality_errors.parquet", seq=SCORED
         ),
     output:
         csv=report(
@@ -136,7 +136,7 @@ rule reproject:
 
 rule reprojection_table:
     input:
-        scores=expand("results/{seq}/reprojection.parquet", seq=config["sequences"]),
+        scores=expand("results/{seq}/reprojection.parquet", seq=targets.simulated_sequences(config)),
     output:
         csv=report(
             "results/tables/reprojection.csv",

@@ -1,4 +1,5 @@
-# Stage 1: the synthetic city and raw drives (DESIGN section 4), checked against the contract.
+# Stage 1: the synthetic city and raw drives (DESIGN section 4), simulated or imported, checked
+# against the contract.
 
 
 rule effective_config:
@@ -47,6 +48,8 @@ rule simulate_drive:
         "results/logs/simulate_drive/{seq}.log",
     benchmark:
         "results/benchmarks/simulate_drive/{seq}.tsv"
+    wildcard_constraints:
+        seq=SIMULATED,
     conda:
         ENV
     resources:
@@ -102,3 +105,28 @@ rule plot_city:
         test_areas=test_areas_of_city,
     script:
         "../scripts/plot_city.py"
+
+
+# Real drives: a KITTI-360 drive of the download the config names (sequences.<id>.kitti360)
+# written as the sequence's raw drive, in place of a simulated one (README: Real drives).
+rule import_kitti360:
+    input:
+        unpack(kitti360_sources),
+    output:
+        drive=directory("results/drives/{seq}"),
+        report="results/{seq}/import.json",
+    log:
+        "results/logs/import_kitti360/{seq}.log",
+    benchmark:
+        "results/benchmarks/import_kitti360/{seq}.tsv"
+    wildcard_constraints:
+        seq=IMPORTED,
+    conda:
+        ENV
+    resources:
+        mem_mb=mem_mb_of("import_kitti360"),
+        runtime=runtime_of("import_kitti360"),
+    params:
+        kitti360=lambda wildcards: config["sequences"][wildcards.seq]["kitti360"],
+    script:
+        "../scripts/import_kitti360.py"

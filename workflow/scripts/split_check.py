@@ -8,7 +8,7 @@ from xdmap.drive import RawDrive
 logs.to_file(snakemake.log[0])
 p = snakemake.params
 splits = artifacts.load_tables(artifacts.SPLIT, snakemake.input.splits)
-check = split.check_split(splits, p.buffer_m)
+check = split.check_split(splits, p.buffer_m, test_areas=bool(p.test_areas))
 poses = artifacts.load_tables(artifacts.POSES, snakemake.input.poses)
 maps = artifacts.load_tables(artifacts.MAP, snakemake.input.maps)
 drives = [RawDrive.open(path) for path in snakemake.input.drives]

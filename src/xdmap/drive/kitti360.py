@@ -726,6 +726,16 @@ class Kitti360Import:
     gnss: GnssAlignment
     n_objects: int
 
+    def record(self, drive: str) -> dict:
+        """The import's report (results/{seq}/import.json): frames written, what was left out and
+        why (counts and frames), interpolated poses, the sweep, the GNSS fit and the objects."""
+        return {"drive": drive, "frames": int(len(self.frames)), "first_frame": int(self.frames[0]),
+                "last_frame": int(self.frames[-1]), "interpolated_poses": int(self.interpolated.sum()),
+                "left_out": {reason: {"count": len(frames), "frames": list(map(int, frames))}
+                             for reason, frames in self.left_out.items()},
+                "sweep_period_s": float(self.sweep_period_s), "gnss_pairs": int(self.gnss.pairs),
+                "gnss_rms_m": float(self.gnss.rms_m), "objects": int(self.n_objects)}
+
 
 def select_frames(layout: Layout, candidates: np.ndarray, trigger: np.ndarray, image_t: np.ndarray | None,
                   posed: tuple[int, int]) -> tuple[np.ndarray, dict[str, list[int]]]:
@@ -836,6 +846,15 @@ def import_kitti360(root: str | Path, drive: str, out: str | Path, sequence: str
     _log_scans(drive, stats)
     return Kitti360Import(Path(out), kept, t, T_world_vehicle, interpolated, left_out, lidar.sweep_period_s, alignment,
                           -1 if objects is None else len(objects))
+
+
+def import_sequence(section: dict, sequence: str, out: str | Path) -> Kitti360Import:
+    """Import the drive of a config's validated ``sequences.<id>.kitti360`` section (root, drive,
+    first, last, columns) as sequence ``sequence`` at ``out``."""
+    first, last = section["first"], section["last"]
+    frames = None if first is None and last is None else \
+        (0 if first is None else int(first), np.iinfo(np.int64).max if last is None else int(last))
+    return import_kitti360(section["root"], section["drive"], out, sequence, frames, int(section["columns"]))
 
 
 def _log_odometry_check(odometry: pd.DataFrame, pose_t: np.ndarray, poses: np.ndarray) -> None:

@@ -20,13 +20,12 @@ properties:
     default: 0
   cities:
     type: object
-    description: Synthetic cities by id; each is one shared metric world frame.
-    minProperties: 1
+    description: Synthetic cities by id; each is one shared metric world frame (none where every sequence is imported).
     propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
     additionalProperties: {$ref: "#/$defs/city"}
   sequences:
     type: object
-    description: Sequences by id; each is one drive through a city.
+    description: Sequences by id; each is one drive, simulated through a city or imported.
     minProperties: 1
     propertyNames: {pattern: "^[a-z][a-z0-9_]*$"}
     additionalProperties: {$ref: "#/$defs/sequence"}
@@ -115,20 +114,32 @@ $defs:
   sequence:
     type: object
     additionalProperties: false
-    required: [city, route]
-    description: A drive along the shortest road path through the given junctions.
+    required: [city]
+    description: "One drive: simulated along the shortest road path through the given junctions of a synthetic city (source simulated), or imported from a KITTI-360 download (source kitti360)."
     properties:
-      city: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: Id of the city in `cities`.}
+      source: {type: string, enum: [simulated, kitti360], default: simulated, description: "Where the raw drive comes from: simulated (rule simulate_drive, in a city of `cities`) or kitti360 (rule import_kitti360, from `kitti360`)."}
+      city: {type: string, pattern: "^[a-z][a-z0-9_]*$", description: "Simulated: id of the city in `cities`. kitti360: a name for the real world frame its drives share (KITTI-360's map frame; not a key of `cities`), which test areas name."}
+      kitti360:
+        type: object
+        additionalProperties: false
+        required: [root, drive]
+        description: "The KITTI-360 drive a kitti360 sequence imports (README: Real drives)."
+        properties:
+          root: {type: string, minLength: 1, description: "The KITTI-360 folder, holding calibration/, data_2d_raw/, data_3d_raw/, data_poses/ (and data_poses_oxts/, data_3d_bboxes/); relative to the working directory."}
+          drive: {type: string, pattern: "^[0-9]{4}_[0-9]{2}_[0-9]{2}_drive_[0-9]{4}_sync$", description: "The drive, e.g. 2013_05_28_drive_0000_sync."}
+          first: {type: ["integer", "null"], minimum: 0, default: null, description: "First KITTI-360 frame index imported (inclusive); null: the first scan."}
+          last: {type: ["integer", "null"], minimum: 0, default: null, description: "Last KITTI-360 frame index imported (inclusive); null: the last scan."}
+          columns: {type: integer, minimum: 64, maximum: 8192, default: 2048, description: "Firing columns per turn the scans are binned into (the range image's width)."}
       route:
         type: array
-        description: Junctions [i, j] (grid indices) to pass in order; consecutive ones are joined by the shortest road path.
+        description: "Simulated only: junctions [i, j] (grid indices) to pass in order; consecutive ones are joined by the shortest road path."
         minItems: 2
         items:
           type: array
           items: {type: integer, minimum: 0}
           minItems: 2
           maxItems: 2
-      speed_mps: {type: number, exclusiveMinimum: 0, maximum: 40, default: 10, description: Cruise speed (m/s); slower in turns.}
+      speed_mps: {type: number, exclusiveMinimum: 0, maximum: 40, default: 10, description: "Simulated only: cruise speed (m/s); slower in turns."}
   sensors:
     type: object
     additionalProperties: false
@@ -205,8 +216,7 @@ $defs:
     properties:
       test_areas:
         type: array
-        description: Test areas, polygons in the world frame of a city.
-        minItems: 1
+        description: "Test areas, polygons in the world frame of a city (or of imported drives); none: every frame trains, and no model can be evaluated."
         items:
           type: object
           additionalProperties: false

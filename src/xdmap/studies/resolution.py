@@ -113,6 +113,9 @@ class ResolutionStudy:
         if section["sequence"] not in config["sequences"]:
             raise ConfigError(f"{key}.sequence: unknown sequence '{section['sequence']}' "
                               f"(expected one of: {', '.join(config['sequences'])})")
+        if config["sequences"][section["sequence"]]["source"] != "simulated":
+            raise ConfigError(f"{key}.sequence: '{section['sequence']}' is imported (expected a simulated sequence: "
+                              "the study simulates it anew at each resolution)")
         if section["variant"] not in config["labels"]["variants"]:
             raise ConfigError(f"{key}.variant: '{section['variant']}' not in labels.variants "
                               "(expected an XD-MAP variant that is rendered)")
