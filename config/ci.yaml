@@ -24,7 +24,11 @@ split:
   allow_train_near_test: true
   eval_every: 5
 
-# Odometry in two chunks, so that the integration test runs the scatter-gather it has at scale.
+# The simulation in two parts and the odometry in two chunks, so that the integration test runs
+# the scatter-gathers they have at scale.
+simulation:
+  chunks: 2
+
 poses:
   chunks: 2
 

@@ -31,6 +31,10 @@ split:
   buffer_m: 100
   eval_every: 5
 
+# The simulation in 8 parts (each a job; the drive's bytes do not depend on it).
+simulation:
+  chunks: 8
+
 # Odometry of a 5,000-frame sequence in 8 parallel chunks (scatter-gather), joined before the fusion.
 poses:
   chunks: 8

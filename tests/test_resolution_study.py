@@ -264,7 +264,8 @@ def test_a_dry_run_plans_the_study_per_resolution_and_the_main_steps_it_reads(tm
     n = len(ci_config["studies"]["resolution"]["lidars"])
     # the study's sequence only: its city, its main drive (the detector's camera) and its check,
     # detections, poses, split
-    main = {"build_city": 1, "simulate_drive": 1, "check_drive": 1, "detect": 1,
+    main = {"build_city": 1, "simulate_frames": ci_config["simulation"]["chunks"], "simulate_drive": 1,
+            "check_drive": 1, "detect": 1,
             "odometry": ci_config["poses"]["chunks"], "estimate_poses": 1, "split": 1}
     expected = {**main, **{rule: k * n for rule, k in STUDY_JOBS.items()}, "resolution_table": 1,
                 "resolution_study": 1}

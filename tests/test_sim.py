@@ -160,6 +160,33 @@ def test_same_seed_gives_byte_identical_drives(ci_config, tmp_path):
     assert not filecmp.cmp(a / "lidar" / "000000.npz", c / "lidar" / "000000.npz", shallow=False)
 
 
+def _tree(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_a_drive_simulated_in_parts_and_assembled_is_the_whole_runs_bytes(ci_config, tmp_path):
+    from xdmap.drive.format import DriveError
+    from xdmap.sim.drive import assemble_drive, frame_chunks, simulate_part
+
+    spec = ci_config["sequences"]["ci_a"]
+    args = ("ci_a", city_from_config("tiny", ci_config), [tuple(r) for r in spec["route"]], spec["speed_mps"],
+            Rig.from_config(ci_config["sensors"]), ci_config["seed"])
+    whole = _tree(_simulate(ci_config, tmp_path / "whole"))
+    parts = [simulate_part(*args, k, 3, tmp_path / f"part{k}") for k in range(3)]
+    sizes = [len(list((p / "lidar").iterdir())) for p in parts]
+    assert sizes == [len(c) for c in frame_chunks(sum(sizes), 3)] and min(sizes) >= 18
+    assert _tree(assemble_drive(*args, parts[::-1], tmp_path / "assembled")) == whole  # any order of parts
+    with pytest.raises(DriveError, match="frames 0..55 from the 2 parts.*19 missing, e.g. \\[0, 1, 2"):
+        assemble_drive(*args, parts[1:], tmp_path / "short")
+    with pytest.raises(DriveError, match="part0/part_frames.parquet: field 'frame': expected frames in no other part"):
+        assemble_drive(*args, [parts[0], parts[0]], tmp_path / "twice")
+    (parts[1] / "camera" / "000999.png").write_bytes(b"stray")
+    with pytest.raises(DriveError, match="part1: field 'files'.*unlisted \\['camera/000999.png'\\]"):
+        assemble_drive(*args, parts, tmp_path / "stray")
+    assert not any(p.name in ("short", "twice", "stray") for p in tmp_path.iterdir())  # nothing half-written
+    assert sorted(p.name for p in parts[0].iterdir()) == ["camera", "lidar", "part_frames.parquet", "truth"]
+
+
 def test_trigger_times_keep_every_sweep_inside_the_drive(ci_config):
     rig = Rig.from_config(ci_config["sensors"])
     times = trigger_times(straight_trajectory(10.0, 3.0), rig)

@@ -59,6 +59,7 @@ def expected_jobs(config: dict, sequences: int | None = None, cities: int | None
     V, E = len(config["labels"]["variants"]), len(config["labels"]["export"])
     jobs = {rule: S for rule in PER_SEQUENCE}
     jobs["odometry"] = S * config["poses"]["chunks"]
+    jobs["simulate_frames"] = S * config["simulation"]["chunks"]
     B = len(config["evaluation"]["breakdown_variants"])
     jobs.update({"render_labels": V * S, "label_quality": V * S, "export_labels": E * S, "network_inputs": 2 * S,
                  "label_breakdown": B * S,
@@ -362,8 +363,8 @@ def _result_hashes(workdir: Path) -> dict[str, str]:
             if p.is_file() and p.relative_to(root).parts[0] not in ("logs", "benchmarks")}
 
 
-KILL_POINTS = {  # what shows that the run is at each point: a drive being written, labels, a model's resume state
-    "simulate_drive": lambda r: any(p.name.endswith(".tmp") for p in (r / "drives").glob(".ci_*")),
+KILL_POINTS = {  # what shows that the run is at each point: a drive's part being written, labels, a model's resume state
+    "simulate_frames": lambda r: any((r / "simulation").glob("*/.*-of-*.tmp")),
     "render_labels": lambda r: any((r / "labels").glob("*/*/labels.npz")),
     "train": lambda r: any((r / "models").glob("*/*/seed*/resume.pt")),
 }

@@ -181,6 +181,16 @@ class NpzMembers:
         return {**self.__dict__, "_zip": None, "_pid": -1}
 
 
+def link_or_copy(src: str | Path, dst: str | Path) -> None:
+    """``dst`` as a hard link of ``src`` (a copy across file systems), its folder made."""
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
+
+
 def save_parquet(path: str | Path, table: pd.DataFrame) -> None:
     """Parquet without the pandas index, written atomically."""
     with atomic_path(path) as tmp:

@@ -53,3 +53,14 @@ def starmap(fn: Callable, items: Iterable[tuple], workers: int, chunks_per_worke
         pool = multiprocessing.get_context("spawn").Pool(workers)
     with pool:
         return pool.starmap(fn, items, chunksize=max(1, len(items) // (chunks_per_worker * workers)))
+
+
+def parse_scatter_item(name: str) -> tuple[int, int]:
+    """(chunk, chunks), 0-based, of a Snakemake scatter item "i-of-n" (1-based i)."""
+    try:
+        i, n = (int(x) for x in name.split("-of-"))
+    except ValueError:
+        raise ValueError(f"scatter item '{name}': expected i-of-n") from None
+    if not 1 <= i <= n:
+        raise ValueError(f"scatter item '{name}': expected 1 <= i <= n")
+    return i - 1, n

@@ -43,6 +43,7 @@ COLUMNS = ["rule", "config", "job", "frames", "all_frames", "points", "pixels", 
 SIZES = {
     "effective_config": ("one", "one"),
     "build_city": ("one", "one"),
+    "simulate_frames": ("scan", "frames_scan"),
     "simulate_drive": ("scan", "frames_scan"),
     "import_kitti360": ("scan", "frames_scan"),
     "check_drive": ("scan", "frames_scan"),
@@ -159,12 +160,15 @@ def line(rule: str, what: str) -> tuple[float, float]:
     return float(a + max(0.0, float(np.max(y - (a + b * x))))), float(b)
 
 
-PER_CHUNK = ("odometry",)  # a job measures one chunk of its sequence (poses.chunks)
+PER_CHUNK = ("odometry", "simulate_frames")  # a job does one chunk of its sequence (poses / simulation.chunks)
 
 
-def chunk_frames(config: dict, frames: float) -> float:
-    """Frames one odometry chunk registers: its share of the steps and the warm-up before it. A
-    run's config from before chunking has no poses.chunks: it did the odometry in one piece."""
+def chunk_frames(config: dict, frames: float, rule: str = "odometry") -> float:
+    """Frames one chunk of a rule's sequence holds: a simulated part its even share; an odometry
+    chunk its share of the steps and the warm-up before it. A run's config from before chunking
+    has no chunks: it did the work in one piece."""
+    if rule == "simulate_frames":
+        return frames / config.get("simulation", {}).get("chunks", 1)
     chunks = config.get("poses", {}).get("chunks", 1)
     return frames if chunks == 1 else frames / chunks + config["poses"]["chunk_overlap_frames"]
 
@@ -174,7 +178,7 @@ def _sizes(config: dict, rule: str, seq: str | None) -> tuple[float, float]:
     all_frames = sum(frames_of(config, s) for s in config["sequences"])
     frames = frames_of(config, seq) if seq is not None else all_frames
     if rule in PER_CHUNK:
-        frames = chunk_frames(config, frames)
+        frames = chunk_frames(config, frames, rule)
     return tuple(size(kind, frames, points, pixels, all_frames) for kind in SIZES[rule])
 
 
@@ -231,7 +235,7 @@ def measure_run(results: str | Path, label: str) -> pd.DataFrame:
         n = frames[seq] if seq else sum(frames.values())
         points, pixels = sensor_sizes(config, seq)
         rows.append({"rule": parts[0], "config": label, "job": "/".join(parts[1:]) or parts[0],
-                     "frames": chunk_frames(config, n) if parts[0] in PER_CHUNK else n,
+                     "frames": chunk_frames(config, n, parts[0]) if parts[0] in PER_CHUNK else n,
                      "all_frames": sum(frames.values()),
                      "points": points, "pixels": pixels,
                      "max_rss_mb": float(bench["max_rss"].max()), "s": float(bench["s"].max())})

@@ -39,9 +39,40 @@ rule build_city:
         "../scripts/build_city.py"
 
 
+# A sequence is simulated in simulation.chunks parts (scatter), each frame from its own random
+# stream, and assembled into the drive (gather): the same bytes for any number of parts.
+scattergather:
+    simulate=config["simulation"]["chunks"],
+
+
+rule simulate_frames:
+    input:
+        city=city_of,
+    output:
+        temp(directory("results/simulation/{seq}/{scatteritem}")),
+    log:
+        "results/logs/simulate_frames/{seq}/{scatteritem}.log",
+    benchmark:
+        "results/benchmarks/simulate_frames/{seq}/{scatteritem}.tsv"
+    wildcard_constraints:
+        seq=SIMULATED,
+    conda:
+        ENV
+    resources:
+        mem_mb=mem_mb_of("simulate_frames"),
+        runtime=runtime_of("simulate_frames"),
+    params:
+        sequence=sequence_spec,
+        sensors=config["sensors"],
+        seed=config["seed"],
+    script:
+        "../scripts/simulate_frames.py"
+
+
 rule simulate_drive:
     input:
         city=city_of,
+        parts=gather.simulate("results/simulation/{{seq}}/{scatteritem}"),
     output:
         directory("results/drives/{seq}"),
     log:

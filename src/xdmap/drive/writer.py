@@ -12,9 +12,16 @@ import pandas as pd
 
 from xdmap import io
 from xdmap.drive import format as fmt
-from xdmap.drive.validate import validate_drive
+from xdmap.drive.validate import read_parquet, validate_drive
 from xdmap.formats import semantickitti
 from xdmap.geometry import se3
+
+
+def frame_files(frame: int) -> tuple[str, ...]:
+    """The files of one frame of a synthetic drive: scan, image, and the truth's points, label and
+    camera ids."""
+    return (fmt.lidar_file(frame), fmt.camera_file(frame), fmt.truth_points_file(frame),
+            fmt.truth_label_file(frame), fmt.truth_camera_ids_file(frame))
 
 
 def poses_table(times: np.ndarray, T: np.ndarray) -> pd.DataFrame:
@@ -24,6 +31,10 @@ def poses_table(times: np.ndarray, T: np.ndarray) -> pd.DataFrame:
                          "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]})
 
 
+PART_FRAMES = "part_frames.parquet"
+"""The frames table of a part: a folder of some frames' files in the drive's layout."""
+
+
 class DriveWriter:
     """Usage::
 
@@ -31,21 +42,47 @@ class DriveWriter:
             w.add_frame(frame, t, scan, image)
             ...
             w.write_table("gnss.parquet", gnss)
+
+    ``create(path, meta, part=True)`` writes a part instead: some frames' files in the drive's
+    layout and their table (PART_FRAMES), no drive.yaml and no tables, not validated as a drive;
+    a whole drive's writer takes parts in with :meth:`adopt_part` (the same bytes as writing
+    their frames itself).
     """
 
-    def __init__(self, root: Path, meta: fmt.DriveMeta):
-        self.root, self.meta = root, meta
+    def __init__(self, root: Path, meta: fmt.DriveMeta, part: bool = False):
+        self.root, self.meta, self.part = root, meta, part
         self._frames: list[dict] = []
         for sub in ("lidar", "camera"):
             (root / sub).mkdir(parents=True, exist_ok=True)
 
     @classmethod
     @contextlib.contextmanager
-    def create(cls, path: str | Path, meta: fmt.DriveMeta) -> Iterator["DriveWriter"]:
+    def create(cls, path: str | Path, meta: fmt.DriveMeta, part: bool = False) -> Iterator["DriveWriter"]:
         with io.atomic_dir(path) as tmp:
-            writer = cls(tmp, meta)
+            writer = cls(tmp, meta, part)
             yield writer
             writer._finish()
+
+    def adopt_part(self, part: str | Path) -> list[int]:
+        """Take in a part's frames: its files are hard-linked (copied across file systems) into the
+        drive under the same names; returns its frames. A frame the drive already holds, a file of
+        the part that its table does not list, or a missing one is a DriveError naming the part."""
+        part = Path(part)
+        table = read_parquet(part, PART_FRAMES, fmt.FRAMES_COLUMNS)
+        frames = table["frame"].astype(int).tolist()
+        held = sorted({row["frame"] for row in self._frames} & set(frames))
+        if held:
+            raise fmt.DriveError(part / PART_FRAMES, "frame", "frames in no other part", f"{held[:5]} in an earlier one")
+        expected = {name for f in frames for name in frame_files(f)}
+        found = {str(p.relative_to(part)) for p in part.rglob("*") if p.is_file() and p.name != PART_FRAMES}
+        if found != expected:
+            extra, missing = sorted(found - expected)[:3], sorted(expected - found)[:3]
+            raise fmt.DriveError(part, "files", f"the files of its {len(frames)} frames and no other",
+                                 f"{'unlisted ' + str(extra) if extra else ''}{' missing ' + str(missing) if missing else ''}")
+        for name in sorted(expected):
+            io.link_or_copy(part / name, self.root / name)
+        self._frames += table.to_dict("records")
+        return frames
 
     def add_frame(self, frame: int, t: float, scan: fmt.Scan, image: np.ndarray) -> None:
         io.save_npz(self.root / fmt.lidar_file(frame), **scan.arrays())
@@ -69,6 +106,9 @@ class DriveWriter:
     def _finish(self) -> None:
         frames = pd.DataFrame(self._frames, columns=list(fmt.FRAMES_COLUMNS))
         frames = frames.astype({"frame": "int64", "t": "float64"}).sort_values("frame", kind="stable")
+        if self.part:
+            io.save_parquet(self.root / PART_FRAMES, frames)
+            return
         io.save_parquet(self.root / "frames.parquet", frames)
         io.save_yaml(self.root / "drive.yaml", self.meta.to_yaml())
         validate_drive(self.root, deep=True)

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from xdmap import artifacts
+from xdmap.parallel import parse_scatter_item
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.poses import graph
@@ -55,15 +56,7 @@ def motions_of(steps: list[Step], t: np.ndarray, wheel: WheelOdometry, params: g
     return out
 
 
-def parse_chunk(name: str) -> tuple[int, int]:
-    """(chunk, chunks), 0-based, of a scatter item "i-of-n" (1-based i)."""
-    try:
-        i, n = (int(x) for x in name.split("-of-"))
-    except ValueError:
-        raise ValueError(f"odometry chunk '{name}': expected i-of-n") from None
-    if not 1 <= i <= n:
-        raise ValueError(f"odometry chunk '{name}': expected 1 <= i <= n")
-    return i - 1, n
+parse_chunk = parse_scatter_item  # "i-of-n" -> (i - 1, n): an odometry chunk's scatter item
 
 
 def chunk_steps(n_frames: int, chunk: int, chunks: int) -> range:

@@ -32,6 +32,7 @@ properties:
   sensors: {$ref: "#/$defs/sensors"}
   split: {$ref: "#/$defs/split"}
   detector: {$ref: "#/$defs/detector", default: {}}
+  simulation: {$ref: "#/$defs/simulation", default: {}}
   poses: {$ref: "#/$defs/poses", default: {}}
   mapping: {$ref: "#/$defs/mapping", default: {}}
   evaluation: {$ref: "#/$defs/evaluation", default: {}}
@@ -279,6 +280,18 @@ $defs:
           json: {type: ["string", "null"], default: null, description: "COCO panoptic JSON per sequence; {seq} is replaced by the sequence id."}
           png_dir: {type: ["string", "null"], default: null, description: "Folder of its PNGs; {seq} is replaced by the sequence id."}
           class_map: {$ref: "#/$defs/class_map", default: {pole: pole, traffic light: traffic_light, traffic sign: traffic_sign}, description: Category name -> our class.}
+  simulation:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: How the simulation of a sequence is split into jobs (the drive's bytes are the same for any split).
+    properties:
+      chunks:
+        type: integer
+        minimum: 1
+        maximum: 1000
+        default: 1
+        description: "A simulated sequence's frames are simulated in this many even parts, parallel jobs (rule simulate_frames, Snakemake scatter-gather), assembled into the drive by simulate_drive."
   poses:
     type: object
     additionalProperties: false
