@@ -66,7 +66,8 @@ class DriveWriter:
     def adopt_part(self, part: str | Path) -> list[int]:
         """Take in a part's frames: its files are hard-linked (copied across file systems) into the
         drive under the same names; returns its frames. A frame the drive already holds, a file of
-        the part that its table does not list, or a missing one is a DriveError naming the part."""
+        the part that its table does not list, or a missing one is a DriveError naming the part
+        (hidden files are not looked at)."""
         part = Path(part)
         table = read_parquet(part, PART_FRAMES, fmt.FRAMES_COLUMNS)
         frames = table["frame"].astype(int).tolist()
@@ -74,7 +75,9 @@ class DriveWriter:
         if held:
             raise fmt.DriveError(part / PART_FRAMES, "frame", "frames in no other part", f"{held[:5]} in an earlier one")
         expected = {name for f in frames for name in frame_files(f)}
-        found = {str(p.relative_to(part)) for p in part.rglob("*") if p.is_file() and p.name != PART_FRAMES}
+        # hidden files are not frames' (Snakemake marks a folder output with .snakemake_timestamp)
+        found = {str(p.relative_to(part)) for p in part.rglob("*")
+                 if p.is_file() and p.name != PART_FRAMES and not p.name.startswith(".")}
         if found != expected:
             extra, missing = sorted(found - expected)[:3], sorted(expected - found)[:3]
             raise fmt.DriveError(part, "files", f"the files of its {len(frames)} frames and no other",

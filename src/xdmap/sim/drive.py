@@ -109,6 +109,12 @@ class Simulation:
             raise ValueError(f"sequence {sequence}: route too short for one frame ({trajectory.duration:.2f} s)")
         return Simulation(sequence, city, trajectory, Scene(city, moving), rig, seed, times)
 
+    @staticmethod
+    def from_config(sequence: str, city: City, spec: dict, sensors: dict, seed: int) -> "Simulation":
+        """From a sequence's validated config section, the sensors section and the master seed."""
+        return Simulation.plan(sequence, city, [tuple(j) for j in spec["route"]], spec["speed_mps"],
+                               Rig.from_config(sensors), seed)
+
     @property
     def meta(self) -> DriveMeta:
         rig = self.rig
@@ -160,11 +166,10 @@ def simulate_sequence(sequence: str, city: City, route: list[tuple[int, int]], s
     return Path(out_dir)
 
 
-def simulate_part(sequence: str, city: City, route: list[tuple[int, int]], speed_mps: float, rig: Rig,
-                  seed: int, chunk: int, chunks: int, out_dir: str | Path, nthreads: int = 1) -> Path:
+def simulate_part(sim: Simulation, chunk: int, chunks: int, out_dir: str | Path, nthreads: int = 1) -> Path:
     """Write part ``chunk`` (0-based) of ``chunks`` of a sequence's frames to out_dir (atomically):
     the files of its frames in the drive's layout and their table (xdmap.drive.writer.PART_FRAMES)."""
-    sim = Simulation.plan(sequence, city, route, speed_mps, rig, seed)
+    sequence = sim.sequence
     frames = frame_chunks(len(sim.times), chunks)[chunk]
     with DriveWriter.create(out_dir, sim.meta, part=True) as writer:
         sim.write_frames(writer, frames, nthreads)
@@ -173,12 +178,11 @@ def simulate_part(sequence: str, city: City, route: list[tuple[int, int]], speed
     return Path(out_dir)
 
 
-def assemble_drive(sequence: str, city: City, route: list[tuple[int, int]], speed_mps: float, rig: Rig,
-                   seed: int, parts: list[str | Path], out_dir: str | Path) -> Path:
+def assemble_drive(sim: Simulation, parts: list[str | Path], out_dir: str | Path) -> Path:
     """Write the raw drive of a sequence (atomically, validated) from the parts :func:`simulate_part`
     wrote, and its tables: the bytes of :func:`simulate_sequence`. Parts that do not hold every
     frame once are a DriveError naming the part (or the frames missing)."""
-    sim = Simulation.plan(sequence, city, route, speed_mps, rig, seed)
+    sequence = sim.sequence
     with DriveWriter.create(out_dir, sim.meta) as writer:
         held = [f for part in parts for f in writer.adopt_part(part)]
         missing = sorted(set(range(len(sim.times))) - set(held))
