@@ -23,6 +23,8 @@ include: "workflow/rules/poses.smk"
 include: "workflow/rules/mapping.smk"
 include: "workflow/rules/labels.smk"
 include: "workflow/rules/models.smk"
+
+
 # the studies simulate a sequence anew: a config of imported drives alone has none to offer
 if targets.simulated_sequences(config):
 

@@ -39,6 +39,7 @@ poses:
 # The HDL-64E's angles: one column of 2048 is 0.1758 deg; two pixels of a 26.9 deg / 64 beam
 # column are 2 x 0.1758 x 0.42 = 0.148 square degrees.
 labels:
+  chunks: 4  # each variant's frames in 4 parallel parts (a long drive's B1 takes about 1 s per frame)
   variants: [xdmap_r50_f10_mc, b1_r50_f10_mc, b2_r50_f10_mc]
   export: [xdmap_r50_f10_mc]
   dilate_deg: 0.1758

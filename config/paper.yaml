@@ -49,6 +49,7 @@ mapping:
 # The paper's label rendering: a one-pixel dilation and a two-pixel minimum segment of its
 # 128 x 1812 sensor, as the angles the workflow uses at any resolution (README: XD-MAP labels).
 labels:
+  chunks: 4              # each variant's frames in 4 parts (a baseline: ~1 s a frame here)
   dilate_deg: 0.1987     # 360 / 1812
   min_area_deg2: 0.12    # 2 x (360 / 1812) x (40 / 128)
 

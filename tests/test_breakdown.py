@@ -94,3 +94,37 @@ def test_breakdown_tables_sum_to_the_truth(scene):
         assert d3["truth"].sum() == part["points"].sum()
     top = object_table(losses, top=3)
     assert len(top) <= 3 and (top["lost_pixels"].diff().dropna() <= 0).all()
+
+
+def test_labels_rendered_in_parts_and_joined_are_the_one_piece_bytes(scene, tmp_path):
+    from xdmap.render.sequence import joined_parts, label_frames, render_frames
+    from xdmap.split import TEST, split_sequence
+    from xdmap.variants import Variant
+
+    drive, track, table, _ = scene
+    poses = drive.truth_poses()
+    split = split_sequence(drive.meta.sequence, "tiny", poses, [], 100.0, eval_every=5)
+    split.loc[split.index[-10:], ["split", "evaluate"]] = [TEST, True]  # evaluated test frames are rendered too
+    empty = artifacts.DETECTIONS.conform(pd.DataFrame(columns=artifacts.DETECTIONS.names))
+    variant, shape = Variant.parse("xdmap_r50_f2_mc"), drive.meta.lidar.shape
+    args = (drive, variant, table, empty, track, split)
+
+    def write(path, frames):
+        return artifacts.write_labels(path, variant.name, drive.meta.sequence, shape, frames)
+
+    whole = tmp_path / "whole.npz"
+    n = write(whole, render_frames(*args))
+    assert n == len(label_frames(drive, variant, split)) >= 20
+    parts = [tmp_path / f"{k + 1}-of-3.npz" for k in range(3)]
+    for k, path in enumerate(parts):
+        write(path, render_frames(*args, part=(k, 3)))
+    assert sum(len(artifacts.load_labels(p).frames) for p in parts) == n
+    write(tmp_path / "joined.npz", joined_parts(drive, variant, split, parts[::-1]))  # any order of parts
+    assert (tmp_path / "joined.npz").read_bytes() == whole.read_bytes()
+    with pytest.raises(artifacts.ArtifactError, match=r"field 'frames'.*in one of 2 parts.*missing \[0"):
+        write(tmp_path / "short.npz", joined_parts(drive, variant, split, parts[1:]))
+    with pytest.raises(artifacts.ArtifactError, match=r"field 'frames'"):
+        write(tmp_path / "twice.npz", joined_parts(drive, variant, split, [*parts, parts[0]]))
+    with pytest.raises(artifacts.ArtifactError, match="variant"):
+        write(tmp_path / "other.npz", joined_parts(drive, Variant.parse("xdmap_r50_f10_mc"), split, parts))
+    assert not any(p.name.startswith(("short", "twice", "other")) for p in tmp_path.iterdir())

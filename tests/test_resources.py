@@ -79,9 +79,10 @@ def test_every_rule_of_the_workflow_has_a_size_and_measured_jobs():
     rules = set()
     for path in (REPO / "workflow" / "rules").glob("*.smk"):
         if path.name != "studies.smk":  # the study declares its own (README)
-            rules |= set(re.findall(r"^rule (\w+):", path.read_text(), flags=re.M))
+            rules |= set(re.findall(r"^\s*rule (\w+):", path.read_text(), flags=re.M))
     assert rules == set(resources.SIZES)
-    assert set(resources.measured()["rule"]) == rules
+    assert set(resources.measured()["rule"]) | set(resources.LINE_OF) == rules
+    assert set(resources.LINE_OF.values()) <= set(resources.measured()["rule"])
     text = "".join(p.read_text() for p in (REPO / "workflow" / "rules").glob("*.smk") if p.name != "studies.smk")
     assert "mem_mb=4000" not in text and "mem_mb=2000" not in text
 

@@ -51,7 +51,8 @@ def test_the_dag_imports_the_drive_and_plans_nothing_that_needs_synthetic_truth(
     _, _, jobs, _ = k360
     assert jobs == {"effective_config": 1, "import_kitti360": 1, "check_drive": 1, "detect": 1, "odometry": 4,
                     "estimate_poses": 1, "split": 1, "fit_map": 1, "map_quality": 1, "map_table": 1, "table1": 1,
-                    "split_check": 1, "render_labels": 3, "export_labels": 1, "network_inputs": 2, "all": 1}
+                    "split_check": 1, "render_labels_part": 3 * 4, "join_labels": 3, "export_labels": 1,
+                    "network_inputs": 2, "all": 1}
 
 
 def test_the_import_report_counts_every_frame_left_out(k360):
@@ -93,7 +94,9 @@ def test_the_map_finds_the_boxed_poles_and_sign_and_is_scored_against_them(k360)
 
 
 def test_labels_exports_and_inputs_cover_every_kept_frame_at_the_drives_resolution(k360):
+    """The labels were rendered in labels.chunks parts and joined (config/kitti360.yaml sets 4)."""
     work = k360[0]
+    assert not (work / "results" / "labels" / "xdmap_r50_f10_mc" / SEQ / "parts").exists()  # temp: removed
     drive = RawDrive.open(work / "results" / "drives" / SEQ)
     shape = (len(drive.meta.lidar.elevations_deg), drive.meta.lidar.columns)
     assert shape == (64, 2048)

@@ -62,6 +62,8 @@ SIZES = {
     "reproject": ("pixels", "frames_pixels"),
     "reprojection_table": ("one", "one"),
     "render_labels": ("points", "frames_points"),
+    "render_labels_part": ("points", "frames_points"),
+    "join_labels": ("points", "frames_points"),
     "label_quality": ("points", "frames_points"),
     "label_table": ("one", "one"),
     "label_breakdown": ("points", "frames_points"),
@@ -148,7 +150,7 @@ def line(rule: str, what: str) -> tuple[float, float]:
     """(intercept, slope) of the line over a rule's measured ``what`` (max_rss_mb or s) against its size."""
     if rule not in SIZES:
         raise KeyError(f"resources: no size of rule '{rule}' (expected one of {sorted(SIZES)})")
-    jobs = measured()[measured()["rule"] == rule]
+    jobs = measured()[measured()["rule"] == LINE_OF.get(rule, rule)]
     if jobs.empty:
         raise KeyError(f"xdmap/{CSV}: no measured job of rule '{rule}' (run python -m xdmap.resources measure)")
     x = _job_sizes(jobs, SIZES[rule][0 if what == "max_rss_mb" else 1])
@@ -160,7 +162,11 @@ def line(rule: str, what: str) -> tuple[float, float]:
     return float(a + max(0.0, float(np.max(y - (a + b * x))))), float(b)
 
 
-PER_CHUNK = ("odometry", "simulate_frames")  # a job does one chunk of its sequence (poses / simulation.chunks)
+PER_CHUNK = ("odometry", "simulate_frames", "render_labels_part")  # a job does one chunk of its sequence
+# (poses / simulation / labels.chunks)
+LINE_OF = {"render_labels_part": "render_labels"}
+"""Rules whose jobs do another rule's work on a part of its frames: that rule's measured line, at the
+part's size (its jobs, which rendered whole sequences, bound a part of one)."""
 
 
 def chunk_frames(config: dict, frames: float, rule: str = "odometry") -> float:
@@ -169,6 +175,8 @@ def chunk_frames(config: dict, frames: float, rule: str = "odometry") -> float:
     has no chunks: it did the work in one piece."""
     if rule == "simulate_frames":
         return frames / config.get("simulation", {}).get("chunks", 1)
+    if rule == "render_labels_part":
+        return frames / config.get("labels", {}).get("chunks", 1)
     chunks = config.get("poses", {}).get("chunks", 1)
     return frames if chunks == 1 else frames / chunks + config["poses"]["chunk_overlap_frames"]
 

@@ -228,6 +228,12 @@ def mapping_params(config: dict) -> dict:
     return {k: v for k, v in config["mapping"].items() if k != "threads"}
 
 
+def label_params(config: dict) -> dict:
+    """The labels section without ``chunks``: the labels are the same for any count, so a change
+    of it renders nothing again."""
+    return {k: v for k, v in config["labels"].items() if k != "chunks"}
+
+
 def evaluation_params(config: dict) -> dict:
     t = config["training"]
     return {k: t[k] for k in ("device", "threads", "reference_variant", "bootstrap_samples")}

@@ -2,28 +2,81 @@
 # their quality against the truth, their exports, the label figures and the network inputs.
 
 
-rule render_labels:
-    input:
-        drive="results/drives/{seq}",
-        map="results/{seq}/map.parquet",
-        detections="results/{seq}/detections.parquet",
-        poses="results/{seq}/poses.parquet",
-        split="results/{seq}/split.parquet",
-    output:
-        "results/labels/{variant}/{seq}/labels.npz",
-    log:
-        "results/logs/render_labels/{variant}/{seq}.log",
-    benchmark:
-        "results/benchmarks/render_labels/{variant}/{seq}.tsv"
-    conda:
-        ENV
-    resources:
-        mem_mb=mem_mb_of("render_labels"),
-        runtime=runtime_of("render_labels"),
-    params:
-        labels=config["labels"],
-    script:
-        "../scripts/render_labels.py"
+# One job per variant and sequence; or labels.chunks parts of its frames (scatter), joined into
+# labels.npz (gather): the same bytes, since each frame's labels depend on that frame alone.
+if config["labels"]["chunks"] == 1:
+
+    rule render_labels:
+        input:
+            drive="results/drives/{seq}",
+            map="results/{seq}/map.parquet",
+            detections="results/{seq}/detections.parquet",
+            poses="results/{seq}/poses.parquet",
+            split="results/{seq}/split.parquet",
+        output:
+            "results/labels/{variant}/{seq}/labels.npz",
+        log:
+            "results/logs/render_labels/{variant}/{seq}.log",
+        benchmark:
+            "results/benchmarks/render_labels/{variant}/{seq}.tsv"
+        conda:
+            ENV
+        resources:
+            mem_mb=mem_mb_of("render_labels"),
+            runtime=runtime_of("render_labels"),
+        params:
+            labels=targets.label_params(config),
+        script:
+            "../scripts/render_labels.py"
+
+else:
+
+    scattergather:
+        render=config["labels"]["chunks"],
+
+    rule render_labels_part:
+        input:
+            drive="results/drives/{seq}",
+            map="results/{seq}/map.parquet",
+            detections="results/{seq}/detections.parquet",
+            poses="results/{seq}/poses.parquet",
+            split="results/{seq}/split.parquet",
+        output:
+            temp("results/labels/{variant}/{seq}/parts/{scatteritem}.npz"),
+        log:
+            "results/logs/render_labels_part/{variant}/{seq}/{scatteritem}.log",
+        benchmark:
+            "results/benchmarks/render_labels_part/{variant}/{seq}/{scatteritem}.tsv"
+        conda:
+            ENV
+        resources:
+            mem_mb=mem_mb_of("render_labels_part"),
+            runtime=runtime_of("render_labels_part"),
+        params:
+            labels=targets.label_params(config),
+        script:
+            "../scripts/render_labels_part.py"
+
+    rule join_labels:
+        input:
+            drive="results/drives/{seq}",
+            split="results/{seq}/split.parquet",
+            parts=gather.render(
+                "results/labels/{{variant}}/{{seq}}/parts/{scatteritem}.npz"
+            ),
+        output:
+            "results/labels/{variant}/{seq}/labels.npz",
+        log:
+            "results/logs/join_labels/{variant}/{seq}.log",
+        benchmark:
+            "results/benchmarks/join_labels/{variant}/{seq}.tsv"
+        conda:
+            ENV
+        resources:
+            mem_mb=mem_mb_of("join_labels"),
+            runtime=runtime_of("join_labels"),
+        script:
+            "../scripts/join_labels.py"
 
 
 rule label_quality:
@@ -95,7 +148,7 @@ rule label_breakdown:
         mem_mb=mem_mb_of("label_breakdown"),
         runtime=runtime_of("label_breakdown"),
     params:
-        labels=config["labels"],
+        labels=targets.label_params(config),
         bin_m=config["evaluation"]["breakdown_bin_m"],
         bins=config["evaluation"]["breakdown_bins"],
     script:

@@ -53,12 +53,8 @@ rule map_quality:
 
 rule map_table:
     input:
-        counts=expand(
-            "results/{seq}/map_quality_counts.parquet", seq=SCORED
-        ),
-        errors=expand(
-            "results/{seq}/map_quality_errors.parquet", seq=SCORED
-        ),
+        counts=expand("results/{seq}/map_quality_counts.parquet", seq=SCORED),
+        errors=expand("results/{seq}/map_quality_errors.parquet", seq=SCORED),
     output:
         csv=report(
             "results/tables/map_quality.csv",
@@ -136,7 +132,10 @@ rule reproject:
 
 rule reprojection_table:
     input:
-        scores=expand("results/{seq}/reprojection.parquet", seq=targets.simulated_sequences(config)),
+        scores=expand(
+            "results/{seq}/reprojection.parquet",
+            seq=targets.simulated_sequences(config),
+        ),
     output:
         csv=report(
             "results/tables/reprojection.csv",

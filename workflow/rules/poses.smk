@@ -94,7 +94,9 @@ rule pose_quality:
 
 rule pose_table:
     input:
-        quality=expand("results/{seq}/pose_quality.json", seq=targets.simulated_sequences(config)),
+        quality=expand(
+            "results/{seq}/pose_quality.json", seq=targets.simulated_sequences(config)
+        ),
     output:
         csv=report(
             "results/tables/pose_quality.csv",

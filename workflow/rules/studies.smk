@@ -104,7 +104,7 @@ rule resolution_labels:
         mem_mb=4000,
         runtime=120,
     params:
-        labels=config["labels"],
+        labels=targets.label_params(config),
     script:
         "../scripts/resolution_labels.py"
 
@@ -151,7 +151,7 @@ rule resolution_label_breakdown:
         mem_mb=2000,
         runtime=60,
     params:
-        labels=config["labels"],
+        labels=targets.label_params(config),
         bin_m=config["evaluation"]["breakdown_bin_m"],
         bins=config["evaluation"]["breakdown_bins"],
     script:

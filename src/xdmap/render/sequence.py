@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from xdmap import artifacts
 from xdmap.artifacts import FrameLabels, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.motion import PoseTrack, scan_at_reference
@@ -45,13 +47,22 @@ class RenderParams:
             BaselineParams(section["baseline_depth_percentile"], section["b1_depth_margin_m"]))
 
 
+def label_frames(drive: RawDrive, variant: Variant, split: pd.DataFrame, part: tuple[int, int] | None = None
+                 ) -> np.ndarray:
+    """The frames a variant's labels cover (:func:`xdmap.split.frames_used`), or part ``(i, n)``
+    (0-based) of them: the i-th of n even shares, in order."""
+    frames = np.asarray(frames_used(split, drive.meta.frame_rate_hz, variant.rate_hz), np.int64)
+    return frames if part is None else np.array_split(frames, part[1])[part[0]]
+
+
 def render_frames(drive: RawDrive, variant: Variant, table: pd.DataFrame, detections: pd.DataFrame,
-                  track: PoseTrack, split: pd.DataFrame,
-                  params: RenderParams = RenderParams()) -> Iterator[tuple[int, FrameLabels]]:
-    """(frame, labels) of every frame the variant uses, in order, one at a time (a writer streams
-    them: artifacts.write_labels); table: the map (artifacts.MAP), split: this sequence's."""
+                  track: PoseTrack, split: pd.DataFrame, params: RenderParams = RenderParams(),
+                  part: tuple[int, int] | None = None) -> Iterator[tuple[int, FrameLabels]]:
+    """(frame, labels) of every frame the variant uses (or of part ``(i, n)`` of them), in order, one
+    at a time (a writer streams them: artifacts.write_labels); table: the map (artifacts.MAP),
+    split: this sequence's. Each frame's labels depend on that frame alone."""
     meta = drive.meta
-    frames = frames_used(split, meta.frame_rate_hz, variant.rate_hz)
+    frames = label_frames(drive, variant, split, part)
     zeros = np.zeros(meta.lidar.shape, np.uint8)
     by_frame = {int(f): rows for f, rows in detections.groupby("frame")} if len(detections) else {}
     for frame in tqdm(frames, desc=f"labels {variant.name} {meta.sequence}", unit="frame", mininterval=5.0):
@@ -69,8 +80,37 @@ def render_frames(drive: RawDrive, variant: Variant, table: pd.DataFrame, detect
         yield frame, FrameLabels(np.asarray(out.semantic, np.uint8), np.asarray(out.instance, np.uint32), undilated,
                                  np.asarray(out.point_semantic, np.uint8), np.asarray(out.point_instance, np.uint32))
     n_eval = int(split["evaluate"].sum())
-    log.info("%s %s: %d frames rendered (%d training frames at %g Hz and %d evaluated test frames)",
-             variant.name, meta.sequence, len(frames), len(frames) - n_eval, variant.rate_hz, n_eval)
+    if part is None:
+        log.info("%s %s: %d frames rendered (%d training frames at %g Hz and %d evaluated test frames)",
+                 variant.name, meta.sequence, len(frames), len(frames) - n_eval, variant.rate_hz, n_eval)
+    else:
+        log.info("%s %s: part %d of %d, %d frames rendered", variant.name, meta.sequence, part[0] + 1, part[1],
+                 len(frames))
+
+
+def joined_parts(drive: RawDrive, variant: Variant, split: pd.DataFrame, parts: list[str | Path]
+                 ) -> Iterator[tuple[int, FrameLabels]]:
+    """(frame, labels) of the variant's frames, in order, read from the labels.npz of its parts
+    (rule render_labels_part) a frame at a time: written by artifacts.write_labels, the bytes of one
+    whole render. Parts of another variant, sequence or image shape, or that do not hold each of the
+    variant's frames once, are an ArtifactError naming the part."""
+    loaded = [artifacts.load_labels(p, variant=variant.name, sequence=drive.meta.sequence) for p in parts]
+    expected = label_frames(drive, variant, split)
+    held = np.concatenate([lab.frames for lab in loaded]) if loaded else np.zeros(0, np.int64)
+    for path, lab in zip(parts, loaded):
+        if lab.image_shape != tuple(drive.meta.lidar.shape):
+            raise artifacts.ArtifactError(path, "image_shape", f"the drive's {tuple(drive.meta.lidar.shape)}",
+                                          str(lab.image_shape))
+    if sorted(held.tolist()) != expected.tolist() or len(set(held.tolist())) != len(held):
+        missing = sorted(set(expected.tolist()) - set(held.tolist()))[:5]
+        extra = sorted(set(held.tolist()) - set(expected.tolist()))[:5]
+        raise artifacts.ArtifactError(parts[0] if parts else "(no parts)", "frames",
+                                      f"each of the variant's {len(expected)} frames in one of {len(parts)} parts",
+                                      f"{len(held)} frames; missing {missing}, unexpected {extra}")
+    where = {int(f): (k, j) for k, lab in enumerate(loaded) for j, f in enumerate(lab.frames)}
+    for frame in expected.tolist():
+        k, j = where[frame]
+        yield frame, loaded[k].frame_labels(j)
 
 
 def render_sequence(drive: RawDrive, variant: Variant, table: pd.DataFrame, detections: pd.DataFrame,

@@ -439,6 +439,12 @@ $defs:
     default: {}
     description: Pseudo labels (DESIGN section 5) for every variant of the experiment matrix.
     properties:
+      chunks:
+        type: integer
+        minimum: 1
+        maximum: 1000
+        default: 1
+        description: "Each variant's labels of a sequence are rendered in this many even parts of its frames, parallel jobs (rule render_labels_part, Snakemake scatter-gather), joined into labels.npz by join_labels (the same bytes as one render_labels job); 1: one render_labels job."
       variants:
         type: array
         description: "Variants to render, {xdmap|b1|b2}_r<range m>_f<rate Hz, p for a point>_{mc|nomc}; default: the paper's matrix (12)."
