@@ -23,6 +23,7 @@ include: "workflow/rules/poses.smk"
 include: "workflow/rules/mapping.smk"
 include: "workflow/rules/labels.smk"
 include: "workflow/rules/models.smk"
+include: "workflow/rules/browser.smk"
 
 
 # the studies simulate a sequence anew: a config of imported drives alone has none to offer

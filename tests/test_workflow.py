@@ -66,6 +66,10 @@ def expected_jobs(config: dict, sequences: int | None = None, cities: int | None
                  "build_city": C, "plot_city": len(config["cities"]), "label_figures": label_figures})
     jobs.update({rule: 1 for rule in GLOBAL})
     # training and evaluation read every sequence: an edit anywhere retrains everything
+    # a browser shows the 2D model's predictions where the browser's variant is trained: then every
+    # sequence's browser follows the models
+    trained = config["browser"]["variant"] in config["training"]["semantic2d"]["variants"]
+    jobs["frame_browser"] = len(config["sequences"]) if trained else S
     jobs["train"] = len(targets.training_runs(config))
     jobs["evaluate"] = len(targets.model_metrics(config))
     return {rule: n for rule, n in jobs.items() if n}
@@ -609,3 +613,102 @@ def test_training_is_deterministic(run, tmp_path):
     again = torch.load(out["model"], weights_only=False)["state_dict"]
     saved = torch.load(run / "results/models" / task / variant / "seed0/model.pt", weights_only=False)["state_dict"]
     assert again.keys() == saved.keys() and all(torch.equal(again[k], saved[k]) for k in saved)
+
+
+# ------------------------------------------------------------------------------ the frame browser
+
+def test_the_frame_browser_of_the_ci_run_works_in_a_real_browser_offline(run):
+    check_browser(run, "ci_b")
+
+
+def check_browser(run: Path, seq: str) -> None:
+    """Debian's chromium, headless, with the network off (offline, and any request that is not a
+    file of the page refused): the page opens with no console error; switching off a layer and
+    moving a frame change the DOM and screenshot pixels that must change; hovering reads a pixel."""
+    import json
+
+    import cv2
+    from playwright.sync_api import sync_playwright
+
+    from tests.browser_support import chromium
+
+    folder = run / "results" / "browser" / seq
+    index = json.loads((folder / "index.js").read_text().split("=", 1)[1].rstrip().rstrip(";"))
+    split = artifacts.SPLIT.load(run / "results" / seq / "split.parquet")
+    evaluated = set(split.loc[split["evaluate"], "frame"].astype(int))
+    shown = [f["frame"] for f in index["frames"]]
+    assert evaluated <= set(shown) and len(shown) == len(evaluated | set(shown))
+    assert index["layers"] == ["range", "intensity", "truth", "xdmap", "b1", "b2", "prediction", "camera"]
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+    first = index["frames"][0]["frame"]
+    tile = io.load_png(folder / "tiles" / f"{first:06d}" / "xdmap.png")
+    rows, cols = np.nonzero(tile[..., 3] == 255)  # pixels the XD-MAP labels give an object class
+    assert len(rows) > 0
+    H, W = index["shape"]
+    blocked, errors = [], []
+
+    def shot(page) -> np.ndarray:
+        return cv2.imdecode(np.frombuffer(page.screenshot(), np.uint8), cv2.IMREAD_COLOR)
+
+    def shown_after(page, count: int) -> None:
+        page.wait_for_function(f"Number(document.body.dataset.shown || 0) > {count}", timeout=20000)
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=chromium(), args=["--no-sandbox"])
+        context = browser.new_context(viewport={"width": 1400, "height": 1000}, offline=True)
+        context.route("**/*", lambda route: route.continue_() if route.request.url.startswith("file://")
+                      else (blocked.append(route.request.url), route.abort()))
+        page = context.new_page()
+        page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto((folder / "index.html").as_uri())
+        shown_after(page, 0)
+        assert page.get_attribute("body", "data-frame") == str(first)
+        assert page.get_attribute("#slider", "max") == str(len(shown) - 1)
+        box = page.locator("#stack").bounding_box()
+        x = box["x"] + (cols[0] + 0.5) / W * box["width"]
+        y = box["y"] + (rows[0] + 0.5) / H * box["height"]
+        before = shot(page)
+        page.uncheck("#layer-xdmap")
+        shown_after(page, 1)
+        without = shot(page)
+        assert page.locator("#tile-xdmap").get_attribute("class") == "hidden"
+        assert not np.array_equal(before[int(y), int(x)], without[int(y), int(x)])  # the label's colour went
+        page.check("#layer-xdmap")
+        shown_after(page, 2)
+        page.mouse.move(x, y)
+        hover = page.text_content("#hover")
+        assert "range" in hover and "XD-MAP" in hover and "truth" in hover
+        page.keyboard.press("ArrowRight")
+        shown_after(page, 3)
+        assert page.get_attribute("body", "data-frame") == str(shown[1])
+        next_ms = float(page.get_attribute("body", "data-switch-ms"))
+        assert page.locator("#tile-range").get_attribute("src").endswith(f"{shown[1]:06d}/range.png")
+        assert not np.array_equal(shot(page), before)  # the range image and the bird's-eye view moved on
+        page.keyboard.press("ArrowLeft")
+        shown_after(page, 4)
+        assert page.get_attribute("body", "data-frame") == str(first)
+        back_ms = float(page.get_attribute("body", "data-switch-ms"))
+        browser.close()
+    assert errors == [] and blocked == []
+    print(f"frame browser {seq}: {len(shown)} frames, {size / 1e6:.1f} MB; next frame shown in {next_ms:.0f} ms, "
+          f"back in {back_ms:.0f} ms")
+
+
+def test_the_report_links_every_sequences_frame_browser(run, tmp_path):
+    """snakemake --report report.zip (a report that holds folders is a zip): each browser's page
+    is in it, and the report's page links it."""
+    import zipfile
+
+    report = tmp_path / "report.zip"
+    result = _snakemake(run, "--report", str(report))
+    assert result.returncode == 0, result.stderr[-3000:]
+    with zipfile.ZipFile(report) as zf:
+        names = zf.namelist()
+        html = zf.read("report/report.html").decode()
+    pages = sorted(n for n in names if n.endswith("/index.html") and "/data/raw/" in n)
+    assert len(pages) == len(CI["sequences"])
+    for page in pages:
+        folder = page.rsplit("/", 1)[0]
+        assert any(n.startswith(folder + "/tiles/") for n in names) and folder + "/index.js" in names
+        assert page.removeprefix("report/") in html

@@ -190,6 +190,7 @@ def _check_references(config: dict, source: str) -> None:
             raise ConfigError(f"{source}: {key}: {', '.join(missing)} not in labels.variants "
                               "(expected variants that are rendered)")
     _check_training(config, source)
+    _check_browser(config, source)
     lidar = config["sensors"]["lidar"]
     if lidar["elevations_deg"] is None and lidar["fov_up_deg"] <= lidar["fov_down_deg"]:
         raise ConfigError(f"{source}: sensors.lidar.fov_up_deg: expected > fov_down_deg ({lidar['fov_down_deg']})")
@@ -236,6 +237,19 @@ def _check_training(config: dict, source: str) -> None:
     if trained and training["reference_variant"] not in rendered:
         raise ConfigError(f"{source}: training.reference_variant: '{training['reference_variant']}' not in "
                           "labels.variants (expected the XD-MAP variant whose test-frame labels are the reference)")
+
+
+def _check_browser(config: dict, source: str) -> None:
+    """The browser's variant and baselines are rendered, at most one of each baseline method."""
+    browser, rendered = config["browser"], config["labels"]["variants"]
+    for key, names in (("variant", [browser["variant"]]), ("baselines", browser["baselines"])):
+        missing = [v for v in names if v not in rendered]
+        if missing:
+            raise ConfigError(f"{source}: browser.{key}: {', '.join(missing)} not in labels.variants "
+                              "(expected variants that are rendered)")
+    methods = [name.split("_")[0] for name in browser["baselines"]]
+    if len(set(methods)) != len(methods):
+        raise ConfigError(f"{source}: browser.baselines: {browser['baselines']} (expected at most one B1 and one B2)")
 
 
 def load_config(path: str | Path) -> dict[str, Any]:

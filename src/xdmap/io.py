@@ -203,10 +203,11 @@ def save_yaml(path: str | Path, data: dict) -> None:
 
 
 def save_png(path: str | Path, image: np.ndarray) -> None:
-    """PNG of a [H,W] or [H,W,3] RGB uint8 / [H,W] uint16 image (RGB order, not OpenCV's BGR)."""
+    """PNG of a [H,W] or [H,W,3] RGB / [H,W,4] RGBA uint8 or [H,W] uint16 image (RGB order, not
+    OpenCV's BGR)."""
     image = np.ascontiguousarray(image)
     if image.ndim == 3:
-        image = image[..., ::-1]
+        image = np.ascontiguousarray(image[..., [2, 1, 0, 3][: image.shape[2]]])
     ok, data = cv2.imencode(".png", image)
     if not ok:
         raise OSError(f"could not encode PNG for {path}")

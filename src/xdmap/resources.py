@@ -75,6 +75,7 @@ SIZES = {
     "evaluate": ("points", "all_frames_points"),
     "model_tables": ("one", "one"),
     "prediction_figures": ("points", "points"),
+    "frame_browser": ("points", "frames_points"),
 }
 
 

@@ -130,6 +130,7 @@ def final_targets(config: dict) -> list[str]:
         targets += model_table_outputs() + loss_curves(config)
     if prediction_figure_variants(config):
         targets += ["results/figures/predictions.png", "results/figures/predictions_bev.png"]
+    targets += [f"results/browser/{seq}" for seq in seqs]
     return targets
 
 
@@ -226,6 +227,19 @@ def mapping_params(config: dict) -> dict:
     """The mapping section without ``threads``: the map is the same for any count, so a change
     of it refits nothing."""
     return {k: v for k, v in config["mapping"].items() if k != "threads"}
+
+
+def browser_inputs(config: dict, seq: str) -> dict[str, object]:
+    """What a sequence's frame browser reads: its drive, poses, split and map, the labels of the
+    browser's variant and baselines, and the variant's 2D semantic predictions where it is trained."""
+    b = config["browser"]
+    out = {"drive": f"results/drives/{seq}", "poses": f"results/{seq}/poses.parquet",
+           "split": f"results/{seq}/split.parquet", "map": f"results/{seq}/map.parquet",
+           "labels": f"results/labels/{b['variant']}/{seq}/labels.npz",
+           "baselines": [f"results/labels/{v}/{seq}/labels.npz" for v in b["baselines"]]}
+    if b["variant"] in config["training"]["semantic2d"]["variants"]:
+        out["predictions"] = f"results/predictions/semantic2d/{b['variant']}"
+    return out
 
 
 def label_params(config: dict) -> dict:

@@ -109,6 +109,10 @@ def training_gpus(wildcards):
     return 1 if config["training"]["device"] == "cuda" else 0
 
 
+def browser_inputs(wildcards):
+    return targets.browser_inputs(config, wildcards.seq)
+
+
 def label_figure_inputs(wildcards):
     return targets.label_figure_inputs(config)
 

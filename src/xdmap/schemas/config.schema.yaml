@@ -39,6 +39,7 @@ properties:
   labels: {$ref: "#/$defs/labels", default: {}}
   training: {$ref: "#/$defs/training", default: {}}
   studies: {$ref: "#/$defs/studies", default: {}}
+  browser: {$ref: "#/$defs/browser", default: {}}
 
 $defs:
   range2:
@@ -604,6 +605,22 @@ $defs:
       height_pool_levels: {type: integer, minimum: 0, maximum: 6, default: 2, description: How many of the first down blocks also halve z.}
       head_hidden: {type: integer, minimum: 1, default: 64, description: Hidden width of the point-wise head.}
       sparse_backend: {enum: [auto, torch, spconv], default: auto, description: "Sparse convolution: auto (spconv where CUDA and spconv are present, else the plain-torch one that trains on CPU), torch, or spconv."}
+  browser:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "The frame browser of every sequence (rule frame_browser, results/browser/{seq}/index.html; README: Frame browser)."
+    properties:
+      frames: {type: integer, minimum: 1, maximum: 2000, default: 40, description: "Frames shown besides the evaluated test frames (always shown), spread evenly over the variant's rendered frames."}
+      variant: {type: string, pattern: "^xdmap_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$", default: xdmap_r50_f10_mc, description: "The XD-MAP variant shown (one of labels.variants); its frames, and its motion compensation for the range image."}
+      baselines:
+        type: array
+        description: "The baselines shown beside it (each one of labels.variants, rendered at the variant's frames): B1 then B2."
+        items: {type: string, pattern: "^(b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+        default: [b1_r50_f10_mc, b2_r50_f10_mc]
+        maxItems: 2
+      bev_range_m: {type: number, exclusiveMinimum: 0, maximum: 500, default: 60, description: "Half the side of the bird's-eye view around the LiDAR (m)."}
+      path_step_m: {type: number, exclusiveMinimum: 0, default: 2, description: "The car's path in the bird's-eye view: a point every this many metres."}
   studies:
     type: object
     additionalProperties: false
