@@ -86,7 +86,9 @@ def run(tmp_path_factory):
 def test_outputs_are_exactly_the_expected_ones(run):
     assert sorted(p.name for p in (run / "results").iterdir()) == sorted(
         ["config.yaml", "ci_a", "ci_b", "cities", "drives", "figures", "logs", "benchmarks", "split_check.json",
-         "tables", "labels", "exports", "inputs", "models", "metrics", "predictions"])
+         "tables", "labels", "exports", "inputs", "models", "metrics", "predictions", "browser"])
+    assert sorted(p.name for p in (run / "results" / "browser").iterdir()) == ["ci_a", "ci_b"]
+    assert not (run / "results" / "simulation").exists()  # the simulated parts are temporary
     for seq in ("ci_a", "ci_b"):
         assert sorted(p.name for p in (run / "results" / seq).iterdir()) == sorted(
             ["drive_summary.json", "detections.parquet", "odometry", "poses.parquet", "pose_quality.json",
@@ -419,7 +421,10 @@ def test_an_edit_to_one_sequence_reruns_its_chain_and_the_global_steps_only(run,
     # ci_b's chain, the city figure (its routes) and the steps over every sequence; not ci_a's
     # chain, nor the city, nor the label figures of ci_a
     assert planned_jobs(result.stdout + result.stderr) == expected_jobs(CI, sequences=1, cities=0, label_figures=0)
-    assert "seq=ci_a" not in result.stdout + result.stderr
+    # of ci_a, only its frame browser, which shows the retrained 2D model's predictions
+    jobs = re.split(r"\n(?=(?:local)?rule \w+:)", result.stdout + result.stderr)
+    of_a = [re.match(r"(?:local)?rule (\w+):", job).group(1) for job in jobs if "seq=ci_a" in job]
+    assert of_a == ["frame_browser"]
 
 
 def _readme_command(pattern: str) -> str:
