@@ -250,7 +250,8 @@ def test_chunks_measure_every_step_exactly_once(n_frames, chunks):
 def test_chunked_odometry_joins_to_poses_as_accurate_as_unchunked(ci_drive):
     """Three chunks of the ci drive, each warmed up on the 10 frames before it: ATE and RPE within
     10 % of one chunk's (the scatter-gather goal); a chunk left out is an error naming the gap."""
-    from xdmap.poses.estimate import fuse_poses, join_chunks, odometry_chunk, parse_chunk
+    from xdmap.parallel import parse_scatter_item as parse_chunk
+    from xdmap.poses.estimate import fuse_poses, join_chunks, odometry_chunk
     drive = RawDrive.open(ci_drive)
     _, T_true = RawDrive.poses_matrix(drive.truth_poses())
     whole = estimate_poses(drive)

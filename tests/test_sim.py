@@ -166,7 +166,8 @@ def _tree(root: Path) -> dict[str, bytes]:
 
 def test_a_drive_simulated_in_parts_and_assembled_is_the_whole_runs_bytes(ci_config, tmp_path):
     from xdmap.drive.format import DriveError
-    from xdmap.sim.drive import Simulation, assemble_drive, frame_chunks, simulate_part
+    from xdmap.parallel import even_part
+    from xdmap.sim.drive import Simulation, assemble_drive, simulate_part
 
     sim = Simulation.from_config("ci_a", city_from_config("tiny", ci_config), ci_config["sequences"]["ci_a"],
                                  ci_config["sensors"], ci_config["seed"])
@@ -174,7 +175,7 @@ def test_a_drive_simulated_in_parts_and_assembled_is_the_whole_runs_bytes(ci_con
     whole = _tree(_simulate(ci_config, tmp_path / "whole"))
     parts = [simulate_part(*args, k, 3, tmp_path / f"part{k}") for k in range(3)]
     sizes = [len(list((p / "lidar").iterdir())) for p in parts]
-    assert sizes == [len(c) for c in frame_chunks(sum(sizes), 3)] and min(sizes) >= 18
+    assert sizes == [len(even_part(range(sum(sizes)), k, 3)) for k in range(3)] and min(sizes) >= 18
     (parts[2] / ".snakemake_timestamp").write_text("")  # Snakemake's marker of a folder output: not a frame's
     assert _tree(assemble_drive(*args, parts[::-1], tmp_path / "assembled")) == whole  # any order of parts
     with pytest.raises(DriveError, match="frames 0..55 from the 2 parts.*19 missing, e.g. \\[0, 1, 2"):

@@ -20,6 +20,8 @@ import types
 from collections.abc import Callable, Iterable
 from contextlib import contextmanager
 
+import numpy as np
+
 ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
@@ -53,6 +55,12 @@ def starmap(fn: Callable, items: Iterable[tuple], workers: int, chunks_per_worke
         pool = multiprocessing.get_context("spawn").Pool(workers)
     with pool:
         return pool.starmap(fn, items, chunksize=max(1, len(items) // (chunks_per_worker * workers)))
+
+
+def even_part(items, chunk: int, chunks: int) -> np.ndarray:
+    """Part ``chunk`` (0-based) of ``chunks`` even, ordered parts of ``items`` (a simulation's or a
+    label render's frames): each item in exactly one part, the sizes differing by at most one."""
+    return np.array_split(np.asarray(items), chunks)[chunk]
 
 
 def parse_scatter_item(name: str) -> tuple[int, int]:

@@ -94,13 +94,15 @@ def frames_of(config: dict, seq: str) -> float:
 
 @lru_cache(maxsize=None)
 def kitti360_scans(root: str, drive: str, first: int | None, last: int | None) -> int:
-    """Scans (data_3d_raw/{drive}/velodyne_points/data/*.bin) of a KITTI-360 download within
-    [first, last]; 0 where the folder is missing (the import then names it)."""
-    folder = Path(root) / "data_3d_raw" / drive / "velodyne_points" / "data"
-    if not folder.is_dir():
+    """Scans of a KITTI-360 download within [first, last], as the import lists them
+    (xdmap.drive.kitti360.candidate_frames); 0 where there are none yet (the import then names
+    what is missing)."""
+    from xdmap.drive.kitti360 import Kitti360Error, Layout, candidate_frames, frame_range
+
+    try:
+        return len(candidate_frames(Layout(Path(root), drive), frame_range(first, last)))
+    except Kitti360Error:
         return 0
-    lo, hi = first if first is not None else 0, last if last is not None else np.iinfo(np.int64).max
-    return sum(1 for p in folder.iterdir() if p.suffix == ".bin" and p.stem.isdigit() and lo <= int(p.stem) <= hi)
 
 
 KITTI360_SENSOR = (64, 1408 * 376)
@@ -163,8 +165,8 @@ def line(rule: str, what: str) -> tuple[float, float]:
     return float(a + max(0.0, float(np.max(y - (a + b * x))))), float(b)
 
 
-PER_CHUNK = ("odometry", "simulate_frames", "render_labels_part")  # a job does one chunk of its sequence
-# (poses / simulation / labels.chunks)
+CHUNKED = {"odometry": "poses", "simulate_frames": "simulation", "render_labels_part": "labels"}
+"""Rules whose job does one chunk of its sequence: the config section whose ``chunks`` splits it."""
 LINE_OF = {"render_labels_part": "render_labels"}
 """Rules whose jobs do another rule's work on a part of its frames: that rule's measured line, at the
 part's size (its jobs, which rendered whole sequences, bound a part of one)."""
@@ -174,19 +176,17 @@ def chunk_frames(config: dict, frames: float, rule: str = "odometry") -> float:
     """Frames one chunk of a rule's sequence holds: a simulated part its even share; an odometry
     chunk its share of the steps and the warm-up before it. A run's config from before chunking
     has no chunks: it did the work in one piece."""
-    if rule == "simulate_frames":
-        return frames / config.get("simulation", {}).get("chunks", 1)
-    if rule == "render_labels_part":
-        return frames / config.get("labels", {}).get("chunks", 1)
-    chunks = config.get("poses", {}).get("chunks", 1)
-    return frames if chunks == 1 else frames / chunks + config["poses"]["chunk_overlap_frames"]
+    chunks = config.get(CHUNKED[rule], {}).get("chunks", 1)
+    if chunks == 1:
+        return frames
+    return frames / chunks + (config["poses"]["chunk_overlap_frames"] if rule == "odometry" else 0)
 
 
 def _sizes(config: dict, rule: str, seq: str | None) -> tuple[float, float]:
     points, pixels = sensor_sizes(config, seq)
     all_frames = sum(frames_of(config, s) for s in config["sequences"])
     frames = frames_of(config, seq) if seq is not None else all_frames
-    if rule in PER_CHUNK:
+    if rule in CHUNKED:
         frames = chunk_frames(config, frames, rule)
     return tuple(size(kind, frames, points, pixels, all_frames) for kind in SIZES[rule])
 
@@ -244,7 +244,7 @@ def measure_run(results: str | Path, label: str) -> pd.DataFrame:
         n = frames[seq] if seq else sum(frames.values())
         points, pixels = sensor_sizes(config, seq)
         rows.append({"rule": parts[0], "config": label, "job": "/".join(parts[1:]) or parts[0],
-                     "frames": chunk_frames(config, n, parts[0]) if parts[0] in PER_CHUNK else n,
+                     "frames": chunk_frames(config, n, parts[0]) if parts[0] in CHUNKED else n,
                      "all_frames": sum(frames.values()),
                      "points": points, "pixels": pixels,
                      "max_rss_mb": float(bench["max_rss"].max()), "s": float(bench["s"].max())})

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from xdmap.config import imported_sequences  # noqa: F401 (the workflow's name for it too)
+
 FIGURE_VARIANTS = ("xdmap_r50_f10_mc", "b1_r50_f10_mc", "b2_r50_f10_mc")
 
 
@@ -34,11 +36,6 @@ def simulated_sequences(config: dict) -> list[str]:
     return [s for s, spec in config["sequences"].items() if spec["source"] == "simulated"]
 
 
-def imported_sequences(config: dict) -> list[str]:
-    """The sequences imported from KITTI-360 (rule import_kitti360)."""
-    return [s for s, spec in config["sequences"].items() if spec["source"] == "kitti360"]
-
-
 def scored_sequences(config: dict) -> list[str]:
     """The sequences whose map is scored (rule map_quality): the simulated ones, and the imported
     ones whose download holds the drive's 3D boxes (data_3d_bboxes), which the import turns into
@@ -51,9 +48,9 @@ def scored_sequences(config: dict) -> list[str]:
     return [s for s, spec in config["sequences"].items() if spec["source"] == "simulated" or boxed(spec)]
 
 
-def unscored_messages(config: dict) -> list[str]:
-    """Why an imported sequence's map is not scored (one message per sequence left out)."""
-    scored = set(scored_sequences(config))
+def unscored_messages(config: dict, scored: list[str]) -> list[str]:
+    """Why an imported sequence's map is not scored (one message per sequence that ``scored``, the
+    :func:`scored_sequences`, leaves out)."""
     return [f"{s}: no data_3d_bboxes/{{train_full,train}}/{config['sequences'][s]['kitti360']['drive']}.xml under "
             f"{config['sequences'][s]['kitti360']['root']}: its map is not scored (map_quality)"
             for s in imported_sequences(config) if s not in scored]

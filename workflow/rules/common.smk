@@ -9,11 +9,13 @@ targets.sort_keys(config)
 
 # every rule runs in the one pinned environment (`--sdm conda`); envs/requirements.txt pins it
 ENV = "../../envs/xdmap.yaml"
+# a wildcard pattern that matches nothing (no city, no sequence of a source)
+NONE = "(?!)"
 
 
 wildcard_constraints:
     seq="|".join(config["sequences"]),
-    city="|".join(config["cities"]) or "(?!)",
+    city="|".join(config["cities"]) or NONE,
     variant="|".join(config["labels"]["variants"]),
     mc="mc|nomc",
     task="|".join(targets.TASKS),
@@ -22,12 +24,11 @@ wildcard_constraints:
 
 
 # a sequence's drive is simulated or imported, by its source: one rule per source may make it
-NONE = "(?!)"  # a pattern that matches nothing, for a source no sequence has
 SIMULATED = "|".join(targets.simulated_sequences(config)) or NONE
 IMPORTED = "|".join(targets.imported_sequences(config)) or NONE
 # the sequences whose map is scored against objects: simulated, or imported with 3D boxes
 SCORED = targets.scored_sequences(config)
-for message in targets.unscored_messages(config):
+for message in targets.unscored_messages(config, SCORED):
     logger.warning(message)
 
 

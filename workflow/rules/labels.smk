@@ -55,7 +55,7 @@ else:
         params:
             labels=targets.label_params(config),
         script:
-            "../scripts/render_labels_part.py"
+            "../scripts/render_labels.py"
 
     rule join_labels:
         input:

@@ -228,14 +228,14 @@ def path_points(track_xy: np.ndarray, step_m: float) -> list[list[float]]:
 
 def build_browser(out: str | Path, drive: RawDrive, track: PoseTrack, rendered: dict[str, SequenceLabels],
                   table: pd.DataFrame, split: pd.DataFrame, poses: pd.DataFrame, test_areas: list[dict],
-                  predictions: dict[int, tuple[np.ndarray, np.ndarray]], params: BrowserParams = BrowserParams()
-                  ) -> dict:
-    """Write the browser of one sequence to the folder ``out`` (atomically). ``rendered``: the labels
-    by layer (xdmap, b1, b2; the baselines may be absent); ``predictions``: the 2D model's by frame
-    (may be empty). Returns the summary logged: frames, bytes, layers."""
+                  frames: np.ndarray, predictions: dict[int, tuple[np.ndarray, np.ndarray]],
+                  params: BrowserParams = BrowserParams()) -> dict:
+    """Write the browser of one sequence's ``frames`` (:func:`choose_frames`) to the folder ``out``
+    (atomically). ``rendered``: the labels by layer (xdmap, b1, b2; the baselines may be absent);
+    ``predictions``: the 2D model's by frame (may be empty). Returns the summary logged: frames,
+    bytes, layers."""
     meta = drive.meta
     variant = Variant.parse(params.variant)
-    frames = choose_frames(rendered["xdmap"].frames, split, params.frames)
     for layer, lab in rendered.items():
         missing = np.setdiff1d(frames, lab.frames)
         if missing.size:
@@ -265,8 +265,7 @@ def build_browser(out: str | Path, drive: RawDrive, track: PoseTrack, rendered: 
             T_lidar_world = se3.inverse(layers.T_world_lidar)
             index_frames.append({"frame": frame, "t": round(float(drive.trigger_time(frame)), 4),
                                  "split": str(row["split"]), "evaluate": bool(row["evaluate"]),
-                                 "layers": [k for k in LAYERS if k in tiles], "n_points": int(len(layers.pixel)),
-                                 "arrays": layout, "iou": frame_iou(layers),
+                                 "layers": [k for k in LAYERS if k in tiles], "arrays": layout, "iou": frame_iou(layers),
                                  "T_lidar_world": np.round(T_lidar_world[:3], 5).tolist()})
         track_xy = poses[["x", "y"]].to_numpy(np.float64)
         index = {"sequence": meta.sequence, "variant": params.variant, "baselines": list(params.baselines),
@@ -314,4 +313,4 @@ def build_from_files(out: str | Path, drive: str | Path, poses: str | Path, spli
         log.info("browser %s: 2D predictions of %d of the %d frames shown (%s)", seq, len(predicted), len(shown), folder)
     loaded = artifacts.load_poses(poses)
     return build_browser(out, raw, loaded.track, rendered, artifacts.MAP.load(map_table), split_table, loaded.table,
-                         test_areas, predicted, params)
+                         test_areas, shown, predicted, params)

@@ -848,13 +848,19 @@ def import_kitti360(root: str | Path, drive: str, out: str | Path, sequence: str
                           -1 if objects is None else len(objects))
 
 
+def frame_range(first: int | None, last: int | None) -> tuple[int, int] | None:
+    """(first, last) KITTI-360 frame indices, inclusive, where either bound is given (the other
+    open); None: every frame."""
+    if first is None and last is None:
+        return None
+    return (0 if first is None else int(first), np.iinfo(np.int64).max if last is None else int(last))
+
+
 def import_sequence(section: dict, sequence: str, out: str | Path) -> Kitti360Import:
     """Import the drive of a config's validated ``sequences.<id>.kitti360`` section (root, drive,
     first, last, columns) as sequence ``sequence`` at ``out``."""
-    first, last = section["first"], section["last"]
-    frames = None if first is None and last is None else \
-        (0 if first is None else int(first), np.iinfo(np.int64).max if last is None else int(last))
-    return import_kitti360(section["root"], section["drive"], out, sequence, frames, int(section["columns"]))
+    return import_kitti360(section["root"], section["drive"], out, sequence,
+                           frame_range(section["first"], section["last"]), int(section["columns"]))
 
 
 def _log_odometry_check(odometry: pd.DataFrame, pose_t: np.ndarray, poses: np.ndarray) -> None:
@@ -892,10 +898,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--columns", type=int, default=DEFAULT_COLUMNS, help="firing columns per turn")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    frames = None
-    if args.first is not None or args.last is not None:
-        frames = (args.first if args.first is not None else 0,
-                  args.last if args.last is not None else np.iinfo(np.int64).max)
+    frames = frame_range(args.first, args.last)
     try:
         report = import_kitti360(args.root, args.drive, args.out, args.sequence, frames, args.columns)
     except DriveError as err:

@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 
 from xdmap import artifacts
-from xdmap.parallel import parse_scatter_item
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.poses import graph
@@ -54,9 +53,6 @@ def motions_of(steps: list[Step], t: np.ndarray, wheel: WheelOdometry, params: g
         else:
             out.append(graph.Motion(step.T, params.fallback_sigma_trans_m, np.radians(params.fallback_sigma_rot_deg)))
     return out
-
-
-parse_chunk = parse_scatter_item  # "i-of-n" -> (i - 1, n): an odometry chunk's scatter item
 
 
 def chunk_steps(n_frames: int, chunk: int, chunks: int) -> range:

@@ -23,6 +23,7 @@ from xdmap import artifacts
 from xdmap.artifacts import FrameLabels, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.parallel import even_part
 from xdmap.render.baselines import BaselineParams, render_baseline
 from xdmap.render.range_image import project_points
 from xdmap.render.xdmap_labels import LabelParams, render_xdmap
@@ -52,7 +53,7 @@ def label_frames(drive: RawDrive, variant: Variant, split: pd.DataFrame, part: t
     """The frames a variant's labels cover (:func:`xdmap.split.frames_used`), or part ``(i, n)``
     (0-based) of them: the i-th of n even shares, in order."""
     frames = np.asarray(frames_used(split, drive.meta.frame_rate_hz, variant.rate_hz), np.int64)
-    return frames if part is None else np.array_split(frames, part[1])[part[0]]
+    return frames if part is None else even_part(frames, *part)
 
 
 def render_frames(drive: RawDrive, variant: Variant, table: pd.DataFrame, detections: pd.DataFrame,
@@ -101,7 +102,7 @@ def joined_parts(drive: RawDrive, variant: Variant, split: pd.DataFrame, parts: 
         if lab.image_shape != tuple(drive.meta.lidar.shape):
             raise artifacts.ArtifactError(path, "image_shape", f"the drive's {tuple(drive.meta.lidar.shape)}",
                                           str(lab.image_shape))
-    if sorted(held.tolist()) != expected.tolist() or len(set(held.tolist())) != len(held):
+    if sorted(held.tolist()) != expected.tolist():  # (a frame held twice makes it longer)
         missing = sorted(set(expected.tolist()) - set(held.tolist()))[:5]
         extra = sorted(set(held.tolist()) - set(expected.tolist()))[:5]
         raise artifacts.ArtifactError(parts[0] if parts else "(no parts)", "frames",

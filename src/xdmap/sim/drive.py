@@ -10,6 +10,7 @@ import numpy as np
 from tqdm import tqdm
 
 from xdmap import seeding
+from xdmap.parallel import even_part
 from xdmap.drive.format import DriveError, DriveMeta
 from xdmap.drive.writer import DriveWriter, poses_table
 from xdmap.geometry import se3
@@ -149,12 +150,6 @@ class Simulation:
         writer.write_table("truth/objects.parquet", self.city.objects)
 
 
-def frame_chunks(n_frames: int, chunks: int) -> list[np.ndarray]:
-    """The frame numbers of each of ``chunks`` even parts of ``n_frames`` frames, in order (a part
-    is empty where there are more parts than frames)."""
-    return np.array_split(np.arange(n_frames, dtype=np.int64), chunks)
-
-
 def simulate_sequence(sequence: str, city: City, route: list[tuple[int, int]], speed_mps: float, rig: Rig,
                       seed: int, out_dir: str | Path, nthreads: int = 1) -> Path:
     """Write the raw drive of one sequence to out_dir (atomically, validated), in one piece."""
@@ -170,7 +165,7 @@ def simulate_part(sim: Simulation, chunk: int, chunks: int, out_dir: str | Path,
     """Write part ``chunk`` (0-based) of ``chunks`` of a sequence's frames to out_dir (atomically):
     the files of its frames in the drive's layout and their table (xdmap.drive.writer.PART_FRAMES)."""
     sequence = sim.sequence
-    frames = frame_chunks(len(sim.times), chunks)[chunk]
+    frames = even_part(np.arange(len(sim.times), dtype=np.int64), chunk, chunks)
     with DriveWriter.create(out_dir, sim.meta, part=True) as writer:
         sim.write_frames(writer, frames, nthreads)
     log.info("%s: part %d of %d, %d of %d frames (%s) written to %s", sequence, chunk + 1, chunks, len(frames),
