@@ -1,7 +1,8 @@
 # Default: the built-in synthetic city, sized so that `snakemake --cores 2` reproduces every
 # table on a 2-core CPU machine. Six sequences at about a tenth of the paper's lengths; two
-# test areas, as in the paper (east on seq1 and seq5, west on seq2 and seq4): 89 evaluated
-# frames, and seq3 and seq6 drive the far east of the city, wholly or mostly training.
+# test areas, as in the paper (east on seq1 and seq5, west on seq2 and seq4): every 2nd test
+# frame evaluated, 221 frames, and seq3 and seq6 drive the far east of the city, wholly or
+# mostly training. Lights at every junction and at signalised crossings: 129 in the city.
 # Every key and its meaning: workflow/schemas/config.schema.yaml (README: Config reference).
 profile: default
 seed: 2026
@@ -11,7 +12,7 @@ cities:
     grid: {nx: 6, ny: 4, block_m: 110, jitter_m: 6, curve_m: 10}
     road: {lane_width_m: 3.5, parking_lane_m: 2.5, sidewalk_m: 4.0, curb_height_m: 0.12}
     density_per_km: {pole: 60, sign: 50, tree: 40, bollard: 30, parked_car: 20}
-    traffic_lights: {junction_fraction: 0.7, mast_fraction: 0.4}
+    traffic_lights: {junction_fraction: 1.0, mast_fraction: 0.4, crossings_per_km: 8}
     sign_away_fraction: 0.15
     buildings: {setback_m: 3, height_m: [6, 20]}
     moving_cars: 25
@@ -38,4 +39,4 @@ split:
     - {name: east, city: town, polygon: [[280, 60], [380, 60], [380, 160], [280, 160]]}
     - {name: west, city: town, polygon: [[40, 270], [165, 270], [165, 390], [40, 390]]}
   buffer_m: 100
-  eval_every: 5
+  eval_every: 2

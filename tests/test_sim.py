@@ -132,6 +132,27 @@ def test_trajectory_follows_the_route_and_slows_in_turns(ci_config):
     assert np.hypot(T[1, 0, 3] - end.x, T[1, 1, 3] - end.y) < 6.0
 
 
+def test_signalised_crossings_add_a_light_for_each_direction_between_the_junctions(ci_config):
+    import copy
+
+    from scipy.spatial import cKDTree
+
+    plain = city_from_config("tiny", ci_config)
+    config = copy.deepcopy(ci_config)
+    config["cities"]["tiny"]["traffic_lights"]["crossings_per_km"] = 20
+    busy = city_from_config("tiny", config)
+    lights = {name: c.objects[c.objects["kind"] == "traffic_light"] for name, c in (("plain", plain), ("busy", busy))}
+    junction_lights = lights["plain"][["x", "y"]].to_numpy()
+    added = lights["busy"][["x", "y"]].to_numpy()[len(junction_lights):]
+    # the junctions' lights come first and are the same; the crossings add lights in pairs,
+    # away from every junction (beyond its clear zone, less the sidewalk offset)
+    np.testing.assert_array_equal(lights["busy"][["x", "y"]].to_numpy()[:len(junction_lights)], junction_lights)
+    assert len(added) >= 4
+    nodes = plain.nodes[["x", "y"]].to_numpy()
+    clear = plain.params.junction_clear_m
+    assert cKDTree(nodes).query(added)[0].min() > clear - plain.params.road_half_m - 1.0
+
+
 def test_city_has_every_kind_and_upright_signs_facing_both_ways(ci_config):
     city = city_from_config("tiny", ci_config)
     kinds = set(city.objects["kind"])

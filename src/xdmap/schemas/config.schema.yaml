@@ -103,6 +103,7 @@ $defs:
         properties:
           junction_fraction: {type: number, minimum: 0, maximum: 1, default: 0.7, description: Share of junctions (degree >= 3) with traffic lights.}
           mast_fraction: {type: number, minimum: 0, maximum: 1, default: 0.4, description: Share of lights hung from a mast arm over the road instead of mounted on a pole.}
+          crossings_per_km: {type: number, minimum: 0, maximum: 100, default: 0, description: "Signalised pedestrian crossings per km of road, between the junctions; each has a light for either direction of traffic."}
       sign_away_fraction: {type: number, minimum: 0, maximum: 1, default: 0.15, description: Share of signs facing away from the approaching traffic.}
       buildings:
         type: object

@@ -50,6 +50,7 @@ class CityParams:
     density_per_km: dict[str, float]
     tl_junction_fraction: float
     tl_mast_fraction: float
+    tl_crossings_per_km: float
     sign_away_fraction: float
     setback_m: float
     building_height_m: tuple[float, float]
@@ -63,6 +64,7 @@ class CityParams:
             lane_width_m=r["lane_width_m"], parking_lane_m=r["parking_lane_m"], sidewalk_m=r["sidewalk_m"],
             curb_height_m=r["curb_height_m"], density_per_km=dict(city["density_per_km"]),
             tl_junction_fraction=tl["junction_fraction"], tl_mast_fraction=tl["mast_fraction"],
+            tl_crossings_per_km=tl["crossings_per_km"],
             sign_away_fraction=city["sign_away_fraction"], setback_m=b["setback_m"],
             building_height_m=tuple(b["height_m"]), moving_cars=city["moving_cars"],
         )
@@ -192,8 +194,11 @@ class _Placer:
         return self._add(kind, "cylinder", x=xy[0], y=xy[1], z=self.p.curb_height_m, radius=radius, height=height)
 
     def traffic_lights(self, nodes: pd.DataFrame, edges: pd.DataFrame) -> None:
-        """One light per approach of the junctions chosen to be signalised."""
+        """One light per approach of the junctions chosen to be signalised; then the signalised
+        pedestrian crossings along the roads (``tl_crossings_per_km``, a Poisson number per edge at
+        uniform positions), each with one light for either direction of traffic."""
         p, rng = self.p, self.rng
+        lateral = p.road_half_m + 0.8
         degree = np.bincount(np.concatenate([edges["a"], edges["b"]]), minlength=len(nodes))
         for node in np.flatnonzero(degree >= 3):
             if rng.random() >= p.tl_junction_fraction:
@@ -203,29 +208,43 @@ class _Placer:
                     continue
                 # traffic approaching `node` drives on the right of the direction towards it
                 s = edge.length - p.junction_clear_m if node == edge.b else p.junction_clear_m
-                side = 1 if node == edge.b else -1
-                lateral = p.road_half_m + 0.8
-                xy, heading = self._roadside(edge.edge, s, side, lateral)
-                if not self._free(xy):
-                    continue
-                towards_road = np.array([-heading[1], heading[0]])  # left of the traffic = towards the road
-                r_light, h_light = rng.uniform(0.15, 0.2), rng.uniform(0.8, 1.0)
-                if rng.random() < p.tl_mast_fraction:
-                    h_pole = rng.uniform(6.0, 7.5)
-                    mast = self.pole(xy, rng.uniform(0.12, 0.18), h_pole)
-                    reach = lateral - p.lane_width_m / 2.0  # the arm ends above the lane's centre
-                    arm_mid = xy + towards_road * reach / 2.0
-                    top = p.curb_height_m + h_pole
-                    self._add("mast_arm", "box", instance=mast, x=arm_mid[0], y=arm_mid[1], z=top - 0.45,
-                              length=reach, width=0.15, height=0.15, yaw=np.arctan2(towards_road[1], towards_road[0]))
-                    centre = xy + towards_road * reach
-                    z_bottom = top - 0.45 - h_light
-                else:
-                    h_pole = rng.uniform(3.0, 4.2)
-                    self.pole(xy, rng.uniform(0.08, 0.12), h_pole)
-                    centre = xy + towards_road * (0.12 + r_light + 0.05)
-                    z_bottom = p.curb_height_m + h_pole - h_light - 0.1
-                self._add("traffic_light", "cylinder", x=centre[0], y=centre[1], z=z_bottom, radius=r_light, height=h_light)
+                self._light(edge.edge, s, 1 if node == edge.b else -1, lateral)
+        if p.tl_crossings_per_km <= 0:
+            return  # no draws: a city without crossings keeps its objects
+        for edge in edges.itertuples():
+            usable = edge.length - 2.0 * p.junction_clear_m
+            if usable <= 0:
+                continue
+            for _ in range(rng.poisson(p.tl_crossings_per_km * edge.length / 1000.0)):
+                s = p.junction_clear_m + rng.uniform(0.0, usable)
+                for side in (1, -1):
+                    self._light(edge.edge, s, side, lateral)
+
+    def _light(self, edge: int, s: float, side: int, lateral: float) -> None:
+        """A light at arc length s of an edge, on ``side``, facing the traffic on that side: on a
+        pole at the curb, or (``tl_mast_fraction``) hung from a mast arm above the lane's centre."""
+        p, rng = self.p, self.rng
+        xy, heading = self._roadside(edge, s, side, lateral)
+        if not self._free(xy):
+            return
+        towards_road = np.array([-heading[1], heading[0]])  # left of the traffic = towards the road
+        r_light, h_light = rng.uniform(0.15, 0.2), rng.uniform(0.8, 1.0)
+        if rng.random() < p.tl_mast_fraction:
+            h_pole = rng.uniform(6.0, 7.5)
+            mast = self.pole(xy, rng.uniform(0.12, 0.18), h_pole)
+            reach = lateral - p.lane_width_m / 2.0  # the arm ends above the lane's centre
+            arm_mid = xy + towards_road * reach / 2.0
+            top = p.curb_height_m + h_pole
+            self._add("mast_arm", "box", instance=mast, x=arm_mid[0], y=arm_mid[1], z=top - 0.45,
+                      length=reach, width=0.15, height=0.15, yaw=np.arctan2(towards_road[1], towards_road[0]))
+            centre = xy + towards_road * reach
+            z_bottom = top - 0.45 - h_light
+        else:
+            h_pole = rng.uniform(3.0, 4.2)
+            self.pole(xy, rng.uniform(0.08, 0.12), h_pole)
+            centre = xy + towards_road * (0.12 + r_light + 0.05)
+            z_bottom = p.curb_height_m + h_pole - h_light - 0.1
+        self._add("traffic_light", "cylinder", x=centre[0], y=centre[1], z=z_bottom, radius=r_light, height=h_light)
 
     def along_roads(self) -> None:
         """Poles, signs, trees, bollards on the sidewalks and parked cars in the parking strips,
