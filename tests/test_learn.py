@@ -277,6 +277,38 @@ def test_claims_follow_the_scores_and_their_spread():
     assert by[("B2 > B1", "2D mIoU")].verdict == "inconclusive"
     assert by[("10 Hz > 0.5 Hz", "2D mIoU")].verdict == "not run"
     assert by[("B2 > B1", "2D mIoU")].seeds == "3/3"
+    detect = by[("XD-MAP >> B2 (by >= 10 points)", "2D mIoU")]
+    w = max(2 * detect.seed_spread, (detect.ci_high - detect.ci_low) / 2)
+    assert detect.detectable == pytest.approx(experiments.POWER * w) and experiments.POWER == pytest.approx(1.4294, abs=1e-4)
+
+
+def test_a_claim_with_a_model_that_predicts_nothing_of_a_class_is_not_measurable():
+    def model(seed: int, silent: int | None, accuracy: float = 0.8) -> FrameCounts:
+        r = np.random.default_rng(seed)
+        frames = []
+        for _ in range(20):
+            ref = r.integers(0, 4, 300)
+            pred = np.where(r.random(300) < accuracy, ref, 0)
+            if silent is not None:
+                pred = np.where(pred == silent, 0, pred)
+            frames.append((pred.tolist(), ref.tolist()))
+        return _counts(frames)
+
+    metrics = {("semantic2d", "xdmap_r50_f10_mc"): [model(1, None), model(2, None)],
+               ("semantic2d", "b2_r50_f10_mc"): [model(3, None, 0.3), model(4, 2, 0.3)],  # seed 1: no light
+               ("semantic2d", "b1_r50_f10_mc"): [model(5, None, 0.0), model(6, None, 0.0)]}  # all background
+    metrics = {k: experiments.ModelMetrics(k[0], k[1], {"truth": v}, {}) for k, v in metrics.items()}
+    by = {r.claim: r for r in experiments.claims_table(metrics, samples=200).itertuples() if r.metric == "2D mIoU"}
+    big = by["XD-MAP >> B2 (by >= 10 points)"]
+    assert big.verdict == "not measurable" and big.delta > 10  # large, but B2's seed 1 is silent on lights
+    assert "semantic2d/b2_r50_f10_mc seed 1 predicts no traffic_light" in big.why
+    assert by["B2 > B1"].verdict == "not measurable"
+    assert "b1_r50_f10_mc seed 0 predicts no pole, traffic_light, traffic_sign" in by["B2 > B1"].why
+    assert experiments.silent_classes(metrics[("semantic2d", "xdmap_r50_f10_mc")].counts["truth"][0], "mIoU") == []
+    # two zeros are not "close": B1 against itself through a claim of equal scores
+    zero = experiments.Claim("zero", "2D mIoU", ((1, "semantic2d", "b1_r50_f10_mc"),), "close", 2.0, 0.0)
+    assert experiments.unmeasurable(zero, [metrics[("semantic2d", "b1_r50_f10_mc")]], "mIoU", "truth").startswith(
+        "semantic2d/b1_r50_f10_mc seed 0 predicts no")
 
 
 def test_predictions_are_saved_as_they_come_and_read_back_as_written(tmp_path):

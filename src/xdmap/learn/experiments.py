@@ -16,6 +16,16 @@ s_i of the terms (a term trained with one seed takes the pooled seed std of its 
 from the variants trained with several). Verdict: ">" reproduced if I lies above m, refuted if
 below, else inconclusive; "close" reproduced if I lies within [-m, m], refuted if wholly
 outside, else inconclusive.
+
+Not measurable (issue 22): a claim none of whose terms scores above 0, or one of whose models
+(any seed) predicts nothing of an object class that the test frames hold (no pixel or point
+of it; for PQ_th, no segment), gets the verdict "not measurable", with the models and classes
+named: a model that predicts nothing cannot rank label sets, and two zeros are not "close".
+
+Power: ``detectable`` is the smallest true distance from the margin that the run decides with
+80 % power at the interval's 95 % level, (z_0.975 + z_0.8) / z_0.975 x w = 1.43 w (w is about two
+standard errors): a claim whose |delta - margin| is below it is expected to come out
+inconclusive.
 """
 
 from __future__ import annotations
@@ -27,6 +37,7 @@ from importlib import resources
 import numpy as np
 import pandas as pd
 
+from xdmap import labels
 from xdmap.metrics.scores import PANOPTIC_SCORES, SEMANTIC_SCORES, FrameCounts, combination, scores
 from xdmap.variants import Variant
 
@@ -167,6 +178,41 @@ def pooled_seed_std(metrics: dict[tuple[str, str], ModelMetrics], task: str, met
     return float(np.sqrt(var / dof)) if dof else float("nan")
 
 
+POWER = (1.959964 + 0.841621) / 1.959964  # (z_0.975 + z_0.8) / z_0.975
+
+
+def silent_classes(counts: FrameCounts, metric: str) -> list[str]:
+    """The object classes that the reference holds on the frames and the model predicts nowhere
+    (semantic: no element predicted as the class; PQ_th: no predicted segment of it)."""
+    out = []
+    for k, c in enumerate(labels.OBJECT_CLASSES):
+        if metric.startswith("PQ") and counts.panoptic is not None:
+            held = counts.panoptic[:, k, 0].sum() + counts.panoptic[:, k, 2].sum()  # TP + FN
+            predicted = counts.panoptic[:, k, 0].sum() + counts.panoptic[:, k, 1].sum()  # TP + FP
+        else:
+            held = counts.confusion[:, c, :].sum() + counts.missed[:, c].sum()
+            predicted = counts.confusion[:, :, c].sum()
+        if held > 0 and predicted == 0:
+            out.append(labels.class_name(c))
+    return out
+
+
+def unmeasurable(claim: Claim, models: list[ModelMetrics], metric: str, reference: str) -> str | None:
+    """Why a claim cannot be decided from these models (see the module doc), or None."""
+    silent = []
+    for (_, task, variant), m in zip(claim.terms, models):
+        for k, c in enumerate(m.counts[reference]):
+            names = silent_classes(c, metric)
+            if names:
+                silent.append(f"{task}/{variant} seed {k} predicts no {', '.join(names)}")
+    if silent:
+        return "; ".join(dict.fromkeys(silent))
+    values = [scores(c)[metric] for m in models for c in m.counts[reference]]
+    if all(not (np.isfinite(v) and v > 0) for v in values):
+        return "every term scores 0"
+    return None
+
+
 def verdict(relation: str, margin: float, low: float, high: float) -> str:
     if not (np.isfinite(low) and np.isfinite(high)):
         return "inconclusive"
@@ -189,7 +235,8 @@ def claims_table(metrics: dict[tuple[str, str], ModelMetrics], reference: str = 
         if any(m is None or reference not in m.counts for m in models):
             missing = sorted({f"{t}/{v}" for (_, t, v), m in zip(claim.terms, models) if m is None})
             rows.append(row | {"delta": np.nan, "seed_spread": np.nan, "ci_low": np.nan, "ci_high": np.nan,
-                               "seeds": "", "verdict": "not run", "why": "not trained: " + ", ".join(missing)})
+                               "detectable": np.nan, "seeds": "", "verdict": "not run",
+                               "why": "not trained: " + ", ".join(missing)})
             continue
         comb = combination([(c, m.counts[reference]) for (c, _, _), m in zip(claim.terms, models)], metric,
                            samples, seed)
@@ -201,8 +248,11 @@ def claims_table(metrics: dict[tuple[str, str], ModelMetrics], reference: str = 
         half = (comb["ci_high"] - comb["ci_low"]) / 2.0
         w = max(2 * sigma, half) if np.isfinite(sigma) else half
         low, high = comb["value"] - w, comb["value"] + w
-        v = verdict(claim.relation, claim.margin, low, high)
+        why = f"interval [{low:.1f}, {high:.1f}] against margin {claim.margin:g}"
+        blocked = unmeasurable(claim, models, metric, reference)
+        v = "not measurable" if blocked else verdict(claim.relation, claim.margin, low, high)
         rows.append(row | {"delta": comb["value"], "seed_spread": sigma, "ci_low": comb["ci_low"],
-                           "ci_high": comb["ci_high"], "seeds": "/".join(map(str, comb["n_seeds"])), "verdict": v,
-                           "why": f"interval [{low:.1f}, {high:.1f}] against margin {claim.margin:g}"})
+                           "ci_high": comb["ci_high"], "detectable": POWER * w if np.isfinite(w) else np.nan,
+                           "seeds": "/".join(map(str, comb["n_seeds"])), "verdict": v,
+                           "why": f"{blocked} ({why})" if blocked else why})
     return pd.DataFrame(rows)
