@@ -30,12 +30,13 @@ def _batch(b: int, h: int, w: int, task: str):
     return pixels, range2d.targets(sem, ins, torch.ones(b, h, w, dtype=torch.bool), task)
 
 
-def _train_seconds(model, opt, b: int, h: int, w: int, repeats: int) -> float:
-    """Fastest of ``repeats`` semantic training steps (forward, loss, backward, AdamW) in s."""
+def _train_seconds(model, opt, weights, b: int, h: int, w: int, repeats: int) -> float:
+    """Fastest of ``repeats`` semantic training steps (forward, the dense loss of
+    xdmap.learn.mask_loss, backward, AdamW) in s."""
     pixels, (mask_labels, class_labels) = _batch(b, h, w, "semantic")
 
     def step():
-        loss = range2d.loss(model, pixels, mask_labels, class_labels)
+        loss, _ = range2d.loss(model, pixels, mask_labels, class_labels, weights)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -51,10 +52,11 @@ def main() -> None:
     model = range2d.build_model(params, "semantic")
     n = sum(p.numel() for p in model.parameters())
     print(f"mask2former default: {params.backbone} hidden_sizes {list(params.hidden_sizes)}, "
-          f"{n / 1e6:.2f} M parameters, {params.num_queries} queries, {params.train_num_points} points, 1 thread")
+          f"{n / 1e6:.2f} M parameters, {params.num_queries} queries, "
+          f"{params.train_num_points or 'every labelled'} points, pixel CE weight {params.pixel_ce_weight}, 1 thread")
     opt = torch.optim.AdamW(range2d.param_groups(model, 1e-4, 0.1, 0.05))
     for b, h, w, repeats in ((4, 32, 1024, 5), (2, 128, 1812, 2)):
-        t = _train_seconds(model, opt, b, h, w, repeats)
+        t = _train_seconds(model, opt, range2d.loss_weights(params), b, h, w, repeats)
         print(f"  train semantic batch {b} at {h}x{w}: {1 / t:.2f} it/s ({t:.3f} s/step, {b / t:.1f} frames/s)")
     for h, w in ((32, 1024), (128, 1812)):
         pixels = torch.randn(1, 5, h, w)

@@ -41,6 +41,7 @@ mapping:
 training:
   seeds: 2
   bootstrap_samples: 200
+  diagnostic_frames: 4
   semantic2d:
     steps: 30
     batch_size: 2
@@ -62,6 +63,7 @@ training:
   panoptic2d:
     steps: 30
     batch_size: 2
+    crop_columns: 128
     warmup_steps: 3
     checkpoint_every: 10
     model: *tiny
@@ -82,3 +84,5 @@ training:
 # The resolution study at two tiny resolutions (the run's own 16x256 is its baseline).
 studies:
   resolution: {sequence: ci_a, lidars: ["16x256", "32x512"], train_steps: 2, scan_timing_every: 5}
+  # the learning curves of two 2D semantic variants at half and the full budget
+  learning_curves: {tasks: [semantic2d], variants: [xdmap_r50_f10_mc, b1_r50_f10_mc], budgets: [0.5, 1]}

@@ -56,6 +56,8 @@ labels:
 training:
   device: cuda
   threads: 8
+  # Mask2Former's panoptic inference: object_mask_threshold 0.8, overlap_threshold 0.8
+  inference: {score_threshold: 0.8, overlap_threshold: 0.8}
   semantic2d:
     steps: 80000
     batch_size: 10
@@ -84,6 +86,7 @@ training:
       dim_feedforward: 2048
       num_queries: 100
       train_num_points: 12544
+      pixel_ce_weight: 0  # Mask2Former's loss has no per-pixel term
   panoptic2d:
     steps: 68000
     batch_size: 16

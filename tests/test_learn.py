@@ -22,7 +22,7 @@ from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.geometry.spherical import SphericalLidar
 from xdmap.learn import experiments
 from xdmap.learn.data import (AugmentParams, PointSample, RangeSample, RangeSet, TrainingDataError, augment_points,
-                              augment_range, channel_statistics, training_frames)
+                              augment_range, channel_statistics, crop_range, training_frames)
 from xdmap.learn.train import TrainParams, fit, lr_factor
 from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.scores import FrameCounts, combination, scores, seed_summary
@@ -72,6 +72,35 @@ def test_range_point_dropout_turns_returns_into_ignored_no_returns():
     assert 0.4 < dropped.sum() / s.valid.sum() < 0.6
     assert (out.channels[:, dropped] == 0).all() and (out.semantic[dropped] == labels.IGNORE).all()
     assert not (out.valid & ~s.valid).any()
+
+
+def _crop_sample(w: int = 64) -> RangeSample:
+    sem = np.zeros((4, w), np.uint8)
+    sem[:, 40:] = labels.IGNORE  # outside the camera's view
+    sem[2, 10] = labels.POLE  # one pole pixel among 120 background ones
+    channels = np.arange(5 * 4 * w, dtype=np.float32).reshape(5, 4, w)
+    return RangeSample(channels, np.ones((4, w), bool), sem, np.where(sem == labels.POLE, 3, 0).astype(np.int64))
+
+
+def test_crops_are_centred_on_a_labelled_pixel_of_a_class_drawn_uniformly():
+    sample = _crop_sample()
+    centres = []
+    for seed in range(400):
+        crop = crop_range(sample, np.random.default_rng(seed), 16)
+        assert crop.semantic.shape == (4, 16) and crop.channels.shape == (5, 4, 16)
+        first = int(crop.channels[0, 0, 0])  # channel 0, row 0 holds the column index
+        cols = (first + np.arange(16)) % 64
+        np.testing.assert_array_equal(crop.channels[0, 0], cols)  # contiguous, wrapping at the seam
+        np.testing.assert_array_equal(crop.semantic, sample.semantic[:, cols])
+        np.testing.assert_array_equal(crop.instance, sample.instance[:, cols])
+        centre = int(cols[8])
+        assert sample.semantic[:, centre].min() != labels.IGNORE  # a labelled column
+        centres.append(centre)
+    on_pole = np.mean(np.array(centres) == 10)
+    assert 0.4 < on_pole < 0.6  # pole or background, each half the time
+    assert crop_range(sample, np.random.default_rng(0), 64) is sample
+    blank = RangeSample(sample.channels, sample.valid, np.full_like(sample.semantic, labels.IGNORE), sample.instance)
+    assert crop_range(blank, np.random.default_rng(0), 16).semantic.shape == (4, 16)
 
 
 def test_point_augmentation_is_a_rigid_yaw_or_mirror_and_drops_points():

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from xdmap.learn import range2d
+from xdmap.learn.mask_loss import LossWeights
 from xdmap.learn.range2d import Mask2FormerParams
 
 torch.set_num_threads(1)
@@ -98,7 +99,8 @@ def test_the_loss_copes_with_a_frame_without_masks(tiny_model):
     sem, ins, valid = _batch()
     mask_labels, class_labels = range2d.targets(sem, ins, valid, "panoptic")
     pixels = torch.randn(2, 5, 4, 8)
-    loss = range2d.loss(tiny_model, pixels, mask_labels, class_labels)
+    loss, terms = range2d.loss(tiny_model, pixels, mask_labels, class_labels, LossWeights(pixel_ce_weight=2.0))
+    assert set(terms) == {"ce", "mask", "dice", "pixel_ce"} and all(v > 0 for v in terms.values())
     loss.backward()
     assert math.isfinite(float(loss.detach())) and float(loss.detach()) > 0
     tiny_model.zero_grad(set_to_none=True)
@@ -237,14 +239,15 @@ def synthetic_frame(h: int = 32, w: int = 256):
 def _overfit(task: str, steps: int):
     torch.manual_seed(0)
     pixels, sem, ins, valid = synthetic_frame()
-    model = range2d.build_model(Mask2FormerParams(), task)
+    params = Mask2FormerParams()
+    model = range2d.build_model(params, task)
     mask_labels, class_labels = range2d.targets(sem, ins, valid, task)
     opt = torch.optim.AdamW(range2d.param_groups(model, 2e-3, 1.0, 0.0))
     schedule = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=[g["lr"] for g in opt.param_groups],
                                                    total_steps=steps, pct_start=0.1)
     model.train()
     for _ in range(steps):
-        loss = range2d.loss(model, pixels, mask_labels, class_labels)
+        loss, _ = range2d.loss(model, pixels, mask_labels, class_labels, range2d.loss_weights(params))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -302,7 +305,8 @@ def test_paper_sizes_come_from_plain_keys():
     keys = {"backbone": "swin", "embed_dim": 96, "depths": [2, 2, 6, 2], "num_heads": [3, 6, 12, 24],
             "window_size": 7, "drop_path_rate": 0.3, "feature_size": 256, "mask_feature_size": 256,
             "encoder_layers": 6, "encoder_feedforward_dim": 1024, "hidden_dim": 256, "decoder_layers": 9,
-            "num_attention_heads": 8, "dim_feedforward": 2048, "num_queries": 100, "train_num_points": 12544}
+            "num_attention_heads": 8, "dim_feedforward": 2048, "num_queries": 100, "train_num_points": 12544,
+            "pixel_ce_weight": 0}
     assert Mask2FormerParams.from_config(keys) == range2d.PAPER
     config = range2d.model_config(range2d.PAPER)
     assert config.decoder_layers == 10 and config.backbone_config.depths == [2, 2, 6, 2]  # 9 + the query-only layer
@@ -349,3 +353,28 @@ def test_a_three_channel_checkpoint_loads_into_five_channels_with_a_fresh_stem(t
     assert fresh == ["model.pixel_level_module.encoder.embedder.embedder.convolution.weight"]
     assert ours[fresh[0]].shape[1] == 5
     assert all(torch.equal(ours[n], theirs[n]) for n in ours if n not in fresh)
+
+
+# ------------------------------------------------------------------------------------ mask resolution
+
+@pytest.mark.parametrize("offset, scale, expected", [(1, 1, 0.5), (2, 1, 0.5), (0, 1, 0.25), (3, 1, 0.25),
+                                                     (0, 2, 0.5), (1, 2, 0.5), (0, 4, 1.0), (3, 4, 1.0)])
+def test_the_smooth_ceiling_of_a_one_column_pole(offset, scale, expected):
+    mask = np.zeros((16, 32), bool)
+    mask[:, 8 + offset] = True  # the full height; cell 2 of the stride-4 grid holds columns 8..11
+    assert range2d.smooth_ceiling(mask, scale) == pytest.approx(expected)
+
+
+def test_column_scale_gives_a_one_column_pole_its_own_mask_cell():
+    h, w, k = 8, 16, 4
+    model = SimpleNamespace(config=SimpleNamespace(column_scale=k))
+    pixels = torch.arange(2 * w, dtype=torch.float32).reshape(1, 2, 1, w).expand(1, 2, h, w)
+    wide = range2d.network_input(model, pixels)
+    assert wide.shape == (1, 2, h, k * w) and torch.equal(wide[..., 4 * 5:4 * 6], pixels[..., 5:6].expand(1, 2, h, 4))
+    cells = torch.full((1, 1, h // 4, k * w // 4), -10.0)
+    cells[..., 5] = 10.0  # the cell of column 5 alone
+    logits = range2d.image_logits(model, cells, (h, w))
+    assert logits.shape == (1, 1, h, w)
+    assert ((logits[0, 0] > 0).nonzero()[:, 1].unique().tolist()) == [5]
+    flat = SimpleNamespace(config=SimpleNamespace())  # no column_scale: the plain upsampling
+    assert range2d.image_logits(flat, cells[..., :w // 4], (h, w)).shape == (1, 1, h, w)

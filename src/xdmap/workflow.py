@@ -175,8 +175,10 @@ def training_inputs(config: dict, variant: str) -> dict[str, list[str]]:
 
 def evaluation_inputs(config: dict, task: str, variant: str) -> dict[str, list[str]]:
     """What evaluating a variant's models reads: its models, and the inputs of the training
-    rule with the reference variant's labels (the paper's protocol) instead of its own."""
+    rule with the reference variant's labels (the paper's protocol), and its own labels
+    (``own_labels``, for the diagnostics on its training frames)."""
     out = training_inputs(config, variant)
+    out["own_labels"] = list(out["labels"])
     ref = config["training"]["reference_variant"]
     out["labels"] = [f"results/labels/{ref}/{s}/labels.npz" for s in config["sequences"]]
     out["models"] = model_files(config, task, variant)
@@ -247,4 +249,5 @@ def label_params(config: dict) -> dict:
 
 def evaluation_params(config: dict) -> dict:
     t = config["training"]
-    return {k: t[k] for k in ("device", "threads", "reference_variant", "bootstrap_samples")}
+    return {k: t[k] for k in ("device", "threads", "reference_variant", "bootstrap_samples", "inference",
+                              "diagnostic_frames")}

@@ -15,7 +15,8 @@ its training frames, the input normalisation, and the augmentations.
 - Augmentations (no RGB ones; there is no colour): a random yaw rotation, as a column roll that
   wraps at the seam with the same rotation applied to the x, y channels (and to the points); a
   mirror y -> -y, which is a column flip (column c <-> W-1-c, see
-  :meth:`SphericalLidar.column_azimuth`); and point dropout.
+  :meth:`SphericalLidar.column_azimuth`); and point dropout. 2D training may crop each sample to
+  a band of columns around a labelled pixel (:func:`crop_range`).
 """
 
 from __future__ import annotations
@@ -155,6 +156,28 @@ def augment_range(sample: RangeSample, rng: np.random.Generator, params: Augment
         inst = np.where(drop, 0, inst)
     ch[:, ~valid] = 0.0
     return RangeSample(ch.astype(np.float32), valid, sem, inst)
+
+
+def crop_range(sample: RangeSample, rng: np.random.Generator, columns: int) -> RangeSample:
+    """``columns`` columns of a range image (wrapping at the seam), centred on one labelled pixel:
+    a class drawn uniformly among the classes the frame's labels hold (background included),
+    then one of its pixels uniformly; a frame without a labelled pixel is cropped at a uniform
+    column. One rule for every label set: where the labels are is a property of each set, and
+    the draw is the same (issue 22). ``columns`` >= the width keeps the whole frame."""
+    W = sample.semantic.shape[-1]
+    if columns >= W:
+        return sample
+    labelled = sample.semantic != labels.IGNORE
+    classes = np.unique(sample.semantic[labelled])
+    if len(classes):
+        c = classes[int(rng.integers(len(classes)))]
+        cols = np.nonzero(sample.semantic == c)[1]
+        centre = int(cols[int(rng.integers(len(cols)))])
+    else:
+        centre = int(rng.integers(W))
+    take = (centre - columns // 2 + np.arange(columns)) % W
+    return RangeSample(np.ascontiguousarray(sample.channels[..., take]), np.ascontiguousarray(sample.valid[:, take]),
+                       np.ascontiguousarray(sample.semantic[:, take]), np.ascontiguousarray(sample.instance[:, take]))
 
 
 @dataclass(frozen=True, eq=False)

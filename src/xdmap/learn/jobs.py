@@ -13,9 +13,10 @@ from xdmap import artifacts, figures, io
 from xdmap.drive import RawDrive
 from xdmap.learn import experiments, predictions
 from xdmap.learn.data import AugmentParams
+from xdmap.learn.diagnostics import PredictionDiagnostics, log_lines
 from xdmap.learn.experiments import ModelMetrics
-from xdmap.learn.models import resolve_device
-from xdmap.learn.run import SequenceData, evaluate_models, model_seed, train_model
+from xdmap.learn.models import InferenceParams, resolve_device
+from xdmap.learn.run import SequenceData, evaluate_models, model_seed, train_model, training_diagnostics
 from xdmap.learn.train import TrainParams, loss_curve_figure
 from xdmap.metrics.scores import seed_summary
 from xdmap.variants import Variant
@@ -51,11 +52,12 @@ def train_job(task: str, variant: str, seed_index: int, training: dict, master_s
     seed = model_seed(master_seed, task, seed_index)
     state = Path(out["model"]).parent / "resume.pt"
     trained = train_model(task, v.motion_compensation, seqs, train, augment, section["model"], seed, state, device,
-                          training["threads"])
+                          training["threads"], section.get("crop_columns", 0))
     io.save_yaml(out["normalisation"], trained.model.norm.to_dict())
     io.save_yaml(out["config"], {"task": task, "variant": variant, "seed_index": seed_index, "seed": seed,
                                  "device": device, "threads": training["threads"],
                                  "train": dataclasses.asdict(trained.train), "augment": dataclasses.asdict(augment),
+                                 "crop_columns": section.get("crop_columns", 0),
                                  "model": section["model"], "training_frames": trained.n_samples,
                                  "sequences": [s.labels.sequence for s in seqs]})
     artifacts.save_loss_curve(out["curve_csv"], trained.history)
@@ -66,21 +68,39 @@ def train_job(task: str, variant: str, seed_index: int, training: dict, master_s
 
 def evaluate_job(task: str, variant: str, training: dict, panoptic_min_points: int, models: list, inputs: list,
                  reference_labels: list, splits: list, drives: list, poses: list, metrics_out: str,
-                 predictions_out: str) -> None:
-    """Evaluate every seed's model of (task, variant) on the evaluated test frames."""
+                 predictions_out: str, own_labels: list | None = None) -> None:
+    """Evaluate every seed's model of (task, variant) on the evaluated test frames. With
+    ``own_labels`` (the variant's), the log also shows what each model predicts on
+    ``training.diagnostic_frames`` of its training frames (xdmap.learn.diagnostics)."""
     v = Variant.parse(variant)
     device = resolve_device(training["device"])
     import torch
 
     torch.set_num_threads(training["threads"])
+    inference = InferenceParams.from_config(training.get("inference"))
     loaded = [artifacts.load_model(p, device, task=task, variant=variant) for p in models]
     seqs = load_sequences(inputs, reference_labels, splits, drives, poses, training["reference_variant"])
     seeds = [ident["seed"] for ident, _ in loaded]
+    test_diag = [PredictionDiagnostics(inference.score_threshold) for _ in loaded]
     with predictions.writing(predictions_out, task) as add:  # saved frame by frame, replaced when complete
         counts, share = evaluate_models(task, v.motion_compensation, [m for _, m in loaded], seqs, panoptic_min_points,
-                                        keep=lambda m, p: add(seeds[m], p))
+                                        keep=lambda m, p: add(seeds[m], p), inference=inference,
+                                        diagnostics=test_diag)
         if share:
             raise ValueError(f"{task} {variant}: {share:.2%} of the predictions are ignore (255); a model predicts a class")
+    train_diag = []
+    if own_labels:
+        own = load_sequences(inputs, own_labels, splits, drives, poses, variant)
+        train_diag = training_diagnostics(task, v.motion_compensation, [m for _, m in loaded], own,
+                                          int(training.get("diagnostic_frames", 20)), inference)
+    for k, seed in enumerate(seeds):
+        for what, diags in (("training frames", train_diag), ("test frames", test_diag)):
+            if diags:
+                for line in log_lines(f"{task} {variant} seed {seed}, {what}", diags[k].summary()):
+                    log.info("%s", line)
+                if diags[k].silent_classes():
+                    log.warning("%s %s seed %s predicts no %s on the %s", task, variant, seed,
+                                ", ".join(diags[k].silent_classes()), what)
     summary = {ref: seed_summary(per_seed, training["bootstrap_samples"], 0) for ref, per_seed in counts.items()}
     for ref, s in summary.items():
         log.info("%s %s vs %s: %s", task, variant, ref,

@@ -16,7 +16,8 @@ import numpy as np
 
 from xdmap import labels
 from xdmap.learn.data import (INTENSITY, RANGE, X, Y, Z, AugmentParams, Normalisation, PointSample, RangeSample,
-                              augment_points, augment_range)
+                              augment_points, augment_range, crop_range)
+from xdmap.learn.diagnostics import PredictionDiagnostics
 
 TASKS = ("semantic2d", "panoptic2d", "semantic3d")
 TASKS_2D = ("semantic2d", "panoptic2d")
@@ -26,6 +27,22 @@ def check_task(task: str) -> str:
     if task not in TASKS:
         raise ValueError(f"task: expected one of {TASKS}, found {task!r}")
     return task
+
+
+@dataclass(frozen=True)
+class InferenceParams:
+    """Mask2Former's panoptic inference (training.inference): a query is kept when its top class
+    is an object class with probability > score_threshold; its segment is dropped when the pixels
+    it wins are < overlap_threshold x its own mask's (Mask2Former's object_mask_threshold 0.8 and
+    overlap_threshold 0.8)."""
+
+    score_threshold: float = 0.5
+    overlap_threshold: float = 0.8
+
+    @staticmethod
+    def from_config(section: dict | None) -> "InferenceParams":
+        section = section or {}
+        return InferenceParams(float(section.get("score_threshold", 0.5)), float(section.get("overlap_threshold", 0.8)))
 
 
 def resolve_device(name: str) -> str:
@@ -43,12 +60,15 @@ def resolve_device(name: str) -> str:
 
 @dataclass(eq=False)
 class RangeModel:
-    """Mask2Former on normalised 5-channel range images (xdmap.learn.range2d)."""
+    """Mask2Former on normalised 5-channel range images (xdmap.learn.range2d); ``weights``: its
+    loss's (xdmap.learn.mask_loss.LossWeights); ``last_loss_terms``: the terms of the last batch."""
 
     task: str
     net: object
     norm: Normalisation
     device: str = "cpu"
+    weights: object = None
+    last_loss_terms: dict | None = None
 
     @property
     def kind(self) -> str:
@@ -60,36 +80,49 @@ class RangeModel:
         from xdmap.learn import range2d
 
         params = range2d.Mask2FormerParams.from_config(section)
-        return RangeModel(task, range2d.build_model(params, task.removesuffix("2d"))
-                          .to(device), norm, device)
+        return RangeModel(task, range2d.build_model(params, task.removesuffix("2d")).to(device), norm, device,
+                          range2d.loss_weights(params))
 
     def param_groups(self, lr: float, backbone_multiplier: float, weight_decay: float) -> list[dict]:
         from xdmap.learn import range2d
 
         return range2d.param_groups(self.net, lr, backbone_multiplier, weight_decay)
 
-    def batch_loss(self, samples: list[RangeSample], rng: np.random.Generator, augment: AugmentParams):
+    def batch_loss(self, samples: list[RangeSample], rng: np.random.Generator, augment: AugmentParams,
+                   crop_columns: int = 0):
+        """The loss on augmented samples, each cropped to ``crop_columns`` columns around a
+        labelled pixel (:func:`xdmap.learn.data.crop_range`; 0: whole frames)."""
         import torch
 
         from xdmap.learn import range2d
 
         batch = [augment_range(s, rng, augment) for s in samples]
+        if crop_columns:
+            batch = [crop_range(s, rng, crop_columns) for s in batch]
         x = torch.from_numpy(np.stack([self.norm.apply(s.channels, s.valid) for s in batch])).to(self.device)
         sem = torch.from_numpy(np.stack([s.semantic for s in batch]).astype(np.int64))
         inst = torch.from_numpy(np.stack([s.instance for s in batch]))
         valid = torch.from_numpy(np.stack([s.valid for s in batch]))
         masks, classes = range2d.targets(sem, inst, valid, self.kind)
-        return range2d.loss(self.net, x, [m.to(self.device) for m in masks], [c.to(self.device) for c in classes])
+        total, self.last_loss_terms = range2d.loss(self.net, x, [m.to(self.device) for m in masks],
+                                                   [c.to(self.device) for c in classes], self.weights)
+        return total
 
-    def predict(self, channels: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def predict(self, channels: np.ndarray, valid: np.ndarray, inference: InferenceParams | None = None,
+                diagnostics: "PredictionDiagnostics | None" = None) -> tuple[np.ndarray, np.ndarray]:
         """(semantic [H,W] uint8, instance [H,W] int32) of one frame's raw channels [5,H,W]; no-return
-        pixels are predicted like any other (the metrics skip them)."""
+        pixels are predicted like any other (the metrics skip them). ``diagnostics`` collects the
+        query scores and predicted pixels."""
         import torch
 
         from xdmap.learn import range2d
 
+        inference = inference or InferenceParams()
         x = torch.from_numpy(self.norm.apply(channels, valid)[None]).to(self.device)
-        sem, inst = range2d.predict(self.net, x, self.kind)
+        sem, inst = range2d.predict(self.net, x, self.kind, inference.score_threshold, inference.overlap_threshold,
+                                    None if diagnostics is None else diagnostics.add_queries)
+        if diagnostics is not None:
+            diagnostics.add_pixels(sem[0][valid])
         return sem[0], inst[0]
 
 

@@ -7,8 +7,10 @@ panoptic segmentation of background (stuff), pole, traffic light and traffic sig
   a local ``save_pretrained`` folder; tensors whose shape differs (the 3-channel stem, the class
   head) are initialised afresh.
 - Targets are one binary mask per class present (semantic) or per thing instance plus one
-  background stuff mask (panoptic). The Mask2Former loss has no ignore index, so pixels labelled
-  ignore (255) or without a return lie in no target mask: a mask's loss on them is "not this mask".
+  background stuff mask (panoptic). Pixels labelled ignore (255) or without a return lie in no
+  target mask, and the loss (:mod:`xdmap.learn.mask_loss`, Mask2Former's set loss scored densely
+  on the pixels some target holds) does not see them. transformers' own loss samples points over
+  the whole image, where such a pixel would be a negative of every mask; it is not used.
 - Inference is Mask2Former's semantic and panoptic inference at the full H x W of the range image:
   the mask logits (H/4 x W/4) are upsampled bilinearly to H x W before anything is thresholded.
   The image processor's post-processing resizes to 384 x 384 first, which loses thin poles at
@@ -28,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -37,6 +39,8 @@ from xdmap import labels
 if TYPE_CHECKING:
     import torch
     from transformers import Mask2FormerForUniversalSegmentation
+
+    from xdmap.learn.mask_loss import LossWeights
 
 TASKS = ("semantic", "panoptic")
 BACKBONES = ("resnet", "swin")
@@ -59,8 +63,14 @@ class Mask2FormerParams:
     Transformer decoder: hidden_dim, decoder_layers (masked-attention layers, 9 in the paper;
     transformers' ``decoder_layers`` counts one more, the prediction from the learnt queries
     alone, and is set to decoder_layers + 1), num_attention_heads (also the pixel decoder's),
-    dim_feedforward, num_queries. Loss: train_num_points (points sampled per mask),
-    class_weight, mask_weight, dice_weight, no_object_weight (Mask2Former's 2, 5, 5, 0.1).
+    dim_feedforward, num_queries. Loss (:mod:`xdmap.learn.mask_loss`): train_num_points (labelled
+    pixels drawn per image for matching and the mask losses; 0: every labelled pixel),
+    class_weight, mask_weight, dice_weight, no_object_weight (Mask2Former's 2, 5, 5, 0.1) and
+    pixel_ce_weight (the auxiliary per-pixel cross-entropy; 0: off). column_scale: each input
+    column repeated this many times before the network, and the mask logits (H/4 x
+    column_scale*W/4, upsampled bilinearly) averaged back over each column's copies, so that a
+    mask cell is 4/column_scale columns wide instead of 4 (a 1-column pole no longer shares its
+    cell with three others; the cost grows about as column_scale).
     pretrained: a local checkpoint folder (``save_pretrained`` output) or None.
     The defaults are the small ResNet recommended for one CPU core; :data:`PAPER` is Mask2Former
     Swin-T of the paper.
@@ -84,11 +94,13 @@ class Mask2FormerParams:
     num_attention_heads: int = 4
     dim_feedforward: int = 128
     num_queries: int = 16
-    train_num_points: int = 4096
+    train_num_points: int = 0
     class_weight: float = 2.0
     mask_weight: float = 5.0
     dice_weight: float = 5.0
     no_object_weight: float = 0.1
+    pixel_ce_weight: float = 2.0
+    column_scale: int = 1
     pretrained: str | None = None
 
     def __post_init__(self):
@@ -144,9 +156,10 @@ def _check(p: Mask2FormerParams) -> None:
     need(p.hidden_dim % p.num_attention_heads == 0 and p.hidden_dim % 2 == 0, "hidden_dim",
          f"an even multiple of num_attention_heads ({p.num_attention_heads})")
     for name in ("mask_feature_size", "encoder_layers", "encoder_feedforward_dim", "decoder_layers",
-                 "num_attention_heads", "dim_feedforward", "num_queries", "train_num_points"):
+                 "num_attention_heads", "dim_feedforward", "num_queries", "column_scale"):
         need(getattr(p, name) >= 1, name, "an integer >= 1")
-    for name in ("class_weight", "mask_weight", "dice_weight"):
+    need(p.train_num_points >= 0, "train_num_points", "an integer >= 0 (0: every labelled pixel)")
+    for name in ("class_weight", "mask_weight", "dice_weight", "pixel_ce_weight"):
         need(getattr(p, name) >= 0.0, name, "a weight >= 0")
     need(p.class_weight + p.mask_weight + p.dice_weight > 0, "class_weight", "not all of class, mask, dice weights 0")
     need(0.0 < p.no_object_weight <= 1.0, "no_object_weight", "a weight in (0, 1]")
@@ -155,9 +168,12 @@ def _check(p: Mask2FormerParams) -> None:
 PAPER = Mask2FormerParams(
     backbone="swin", embed_dim=96, depths=(2, 2, 6, 2), num_heads=(3, 6, 12, 24), window_size=7, drop_path_rate=0.3,
     feature_size=256, mask_feature_size=256, encoder_layers=6, encoder_feedforward_dim=1024, hidden_dim=256,
-    decoder_layers=9, num_attention_heads=8, dim_feedforward=2048, num_queries=100, train_num_points=12544)
+    decoder_layers=9, num_attention_heads=8, dim_feedforward=2048, num_queries=100, train_num_points=12544,
+    pixel_ce_weight=0.0)
 """Mask2Former Swin-T (Cheng et al. 2022): embed 96, depths 2-2-6-2, heads 3-6-12-24, window 7, 100
-queries, hidden 256, 6 deformable encoder layers, 9 masked-attention decoder layers, 12544 points."""
+queries, hidden 256, 6 deformable encoder layers, 9 masked-attention decoder layers, 12544 points
+(drawn per image from the labelled pixels here; per mask, by uncertainty, in Mask2Former), and no
+per-pixel loss."""
 
 
 # ------------------------------------------------------------------------------------ model
@@ -185,8 +201,38 @@ def model_config(params: Mask2FormerParams, in_channels: int = 5):
         encoder_layers=params.encoder_layers, encoder_feedforward_dim=params.encoder_feedforward_dim,
         decoder_layers=params.decoder_layers + 1, num_attention_heads=params.num_attention_heads,
         dim_feedforward=params.dim_feedforward, num_queries=params.num_queries,
-        train_num_points=params.train_num_points, class_weight=params.class_weight,
-        mask_weight=params.mask_weight, dice_weight=params.dice_weight, no_object_weight=params.no_object_weight)
+        class_weight=params.class_weight, mask_weight=params.mask_weight, dice_weight=params.dice_weight,
+        no_object_weight=params.no_object_weight, column_scale=params.column_scale)
+
+
+def _column_scale(model) -> int:
+    return int(getattr(getattr(model, "config", None), "column_scale", 1))
+
+
+def network_input(model, pixel_values: "torch.Tensor") -> "torch.Tensor":
+    """pixel_values [B,C,H,W] as the network sees them: each column repeated column_scale times."""
+    k = _column_scale(model)
+    return pixel_values.repeat_interleave(k, dim=-1) if k > 1 else pixel_values
+
+
+def image_logits(model, mask_logits: "torch.Tensor", size: tuple[int, int]) -> "torch.Tensor":
+    """Mask logits [B,Q,h,w] of the network at the image's size [B,Q,H,W]: upsampled bilinearly
+    (align_corners False) to H x column_scale*W, then averaged over each column's copies."""
+    import torch.nn.functional as F
+
+    k = _column_scale(model)
+    h, w = size
+    up = F.interpolate(mask_logits, size=(h, w * k), mode="bilinear", align_corners=False)
+    return up.unflatten(-1, (w, k)).mean(-1) if k > 1 else up
+
+
+def loss_weights(params: Mask2FormerParams) -> "LossWeights":
+    """The criterion's weights (xdmap.learn.mask_loss.LossWeights) of ``params``."""
+    from xdmap.learn.mask_loss import LossWeights
+
+    return LossWeights(class_weight=params.class_weight, mask_weight=params.mask_weight,
+                       dice_weight=params.dice_weight, no_object_weight=params.no_object_weight,
+                       pixel_ce_weight=params.pixel_ce_weight, num_points=params.train_num_points)
 
 
 def build_model(params: Mask2FormerParams, task: str, in_channels: int = 5) -> "Mask2FormerForUniversalSegmentation":
@@ -215,6 +261,32 @@ def _check_task(task: str) -> None:
 def backbone(model: "Mask2FormerForUniversalSegmentation") -> "torch.nn.Module":
     """The backbone (ResNet or Swin) inside the model."""
     return model.model.pixel_level_module.encoder
+
+
+def smooth_ceiling(mask: np.ndarray, column_scale: int = 1, stride: int = 4) -> float:
+    """The best IoU with ``mask`` [H,W] bool of a prediction made from mask logits that are smooth
+    at the network's stride: the mask's mean over each stride x stride cell of the network's input
+    (columns repeated column_scale times), brought back to H x W as :func:`image_logits` does,
+    and thresholded at the best of its own values. A 1-column pole at column_scale 1 shares its
+    cell with three columns: its ceiling is 1/2 in the cell's middle columns, 1/4 at its edges; at
+    column_scale 2 it is 1/2, at 4 it is 1."""
+    import torch
+    import torch.nn.functional as F
+
+    m = torch.as_tensor(np.asarray(mask, np.float32))
+    if not m.any():
+        raise ValueError("smooth_ceiling: an empty mask")
+    h, w = m.shape
+    wide = m.repeat_interleave(column_scale, dim=-1)[None, None] if column_scale > 1 else m[None, None]
+    cells = F.avg_pool2d(wide, stride, ceil_mode=True, count_include_pad=False)
+    up = F.interpolate(cells, size=(h, w * column_scale), mode="bilinear", align_corners=False)
+    field = (up.unflatten(-1, (w, column_scale)).mean(-1) if column_scale > 1 else up)[0, 0].numpy()
+    truth = np.asarray(mask, bool)
+    best = 0.0
+    for t in np.unique(field[truth]):
+        pred = field >= t
+        best = max(best, float((pred & truth).sum() / (pred | truth).sum()))
+    return best
 
 
 # ------------------------------------------------------------------------------------ targets
@@ -256,13 +328,20 @@ def targets(semantic: "torch.Tensor", instance: "torch.Tensor", valid: "torch.Te
 
 
 def loss(model: "Mask2FormerForUniversalSegmentation", pixel_values: "torch.Tensor",
-         mask_labels: list["torch.Tensor"], class_labels: list["torch.Tensor"]) -> "torch.Tensor":
-    """The model's loss (weighted cross-entropy, mask and dice terms of every decoder layer) on a
-    batch: pixel_values [B,C,H,W] float32 and the output of :func:`targets`."""
-    device = pixel_values.device
-    out = model(pixel_values=pixel_values, mask_labels=[m.to(device) for m in mask_labels],
-                class_labels=[c.to(device) for c in class_labels])
-    return out.loss
+         mask_labels: list["torch.Tensor"], class_labels: list["torch.Tensor"],
+         weights: "LossWeights") -> tuple["torch.Tensor", dict[str, float]]:
+    """The loss of :mod:`xdmap.learn.mask_loss` (class, mask, dice and pixel terms of every
+    decoder layer) on a batch: pixel_values [B,C,H,W] float32 and the output of :func:`targets`;
+    and its terms summed over the layers."""
+    from xdmap.learn import mask_loss
+
+    out = model(pixel_values=network_input(model, pixel_values), output_auxiliary_logits=True)
+    layers = list(out.auxiliary_logits or []) + [{"class_queries_logits": out.class_queries_logits,
+                                                  "masks_queries_logits": out.masks_queries_logits}]
+    size = tuple(pixel_values.shape[-2:])
+    return mask_loss.total_loss([a["class_queries_logits"] for a in layers],
+                                [image_logits(model, a["masks_queries_logits"], size) for a in layers],
+                                mask_labels, class_labels, weights)
 
 
 # ------------------------------------------------------------------------------------ optimiser
@@ -302,11 +381,14 @@ def param_groups(model: "Mask2FormerForUniversalSegmentation", lr: float, backbo
 # ------------------------------------------------------------------------------------ inference
 
 def predict(model: "Mask2FormerForUniversalSegmentation", pixel_values: "torch.Tensor", task: str,
-            score_threshold: float = 0.5, overlap_threshold: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+            score_threshold: float = 0.5, overlap_threshold: float = 0.8,
+            queries: Callable[[np.ndarray, np.ndarray], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Semantic [B,H,W] uint8 class and instance [B,H,W] int32 id (1..n per image for things, 0
     for background and unassigned pixels; all 0 for task "semantic") of pixel_values
     [B,C,H,W] float32, at full resolution, in eval mode without gradients (the model's mode is
-    restored afterwards). See :func:`semantic_inference` and :func:`panoptic_inference`."""
+    restored afterwards). See :func:`semantic_inference` and :func:`panoptic_inference`.
+    ``queries``, if given, receives each image's class probabilities [Q,C+1] and the largest mask
+    probability of each query [Q] (float64), for diagnostics."""
     import torch
 
     _check_task(task)
@@ -314,10 +396,14 @@ def predict(model: "Mask2FormerForUniversalSegmentation", pixel_values: "torch.T
     model.eval()
     try:
         with torch.no_grad():
-            out = model(pixel_values=pixel_values)
-            class_logits, mask_logits = out.class_queries_logits, out.masks_queries_logits
-            mask_logits = torch.nn.functional.interpolate(mask_logits, size=pixel_values.shape[-2:],
-                                                          mode="bilinear", align_corners=False)
+            out = model(pixel_values=network_input(model, pixel_values))
+            class_logits = out.class_queries_logits
+            mask_logits = image_logits(model, out.masks_queries_logits, tuple(pixel_values.shape[-2:]))
+            if queries is not None:
+                probs = class_logits.softmax(-1).double().cpu().numpy()
+                peak = mask_logits.flatten(2).max(-1).values.sigmoid().double().cpu().numpy()
+                for k in range(len(probs)):
+                    queries(probs[k], peak[k])
             if task == "semantic":
                 semantic = semantic_inference(class_logits, mask_logits)
                 return semantic, np.zeros(semantic.shape, np.int32)

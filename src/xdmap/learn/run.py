@@ -30,7 +30,8 @@ from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.learn import data
 from xdmap.learn.data import AugmentParams, Normalisation, PointSet, RangeSet, TrainingDataError
-from xdmap.learn.models import TASKS_2D, build, check_task
+from xdmap.learn.diagnostics import PredictionDiagnostics
+from xdmap.learn.models import TASKS_2D, InferenceParams, build, check_task
 from xdmap.learn.train import TrainParams, fit, step_rng
 from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.scores import FrameCounts
@@ -71,11 +72,15 @@ class TrainedModel:
 
 def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], train: TrainParams,
                 augment: AugmentParams, model_section: dict, seed: int, state: Path, device: str = "cpu",
-                threads: int = 1) -> TrainedModel:
-    """Train one model of a task on a variant's training frames (see the module doc)."""
+                threads: int = 1, crop_columns: int = 0) -> TrainedModel:
+    """Train one model of a task on a variant's training frames (see the module doc); 2D samples
+    are cropped to ``crop_columns`` columns around a labelled pixel (0: whole frames;
+    :func:`xdmap.learn.data.crop_range`)."""
     import torch
 
     check_task(task)
+    if crop_columns < 0 or (crop_columns and task not in TASKS_2D):
+        raise ValueError(f"training.{task}.crop_columns: expected 0, or > 0 for a 2D task, found {crop_columns}")
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True, warn_only=True)
     frames = [data.training_frames(s.labels, s.split) for s in sequences]
@@ -97,11 +102,14 @@ def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], trai
 
     def batch_loss(step: int):
         pick = step_rng(seed, "batch", step).integers(0, len(dataset), train.batch_size)
-        return model.batch_loss([dataset.sample(int(k)) for k in pick], step_rng(seed, "augment", step), augment)
+        samples = [dataset.sample(int(k)) for k in pick]
+        if task in TASKS_2D:
+            return model.batch_loss(samples, step_rng(seed, "augment", step), augment, crop_columns)
+        return model.batch_loss(samples, step_rng(seed, "augment", step), augment)
 
     groups = model.param_groups(train.lr, train.backbone_multiplier, train.weight_decay)
     run = {"task": task, "train": dataclasses.asdict(train), "augment": dataclasses.asdict(augment),
-           "model": model_section, "frames": [dataset.frame_key(k) for k in range(len(dataset))]}
+           "model": model_section, "crop_columns": crop_columns, "frames": [dataset.frame_key(k) for k in range(len(dataset))]}
     fingerprint = hashlib.sha256(json.dumps(run, sort_keys=True, default=str).encode()).hexdigest()[:16]
     history = fit(model.net, groups, batch_loss, train, seed, state, device, fingerprint)
     return TrainedModel(model, history, len(dataset), seed, train)
@@ -143,7 +151,7 @@ class _EvalFrame:
     refs: dict[str, tuple[np.ndarray, np.ndarray]]
 
 
-def _eval_frames(task: str, variant_mc: bool, sequences: list[SequenceData]):
+def evaluation_frames(task: str, variant_mc: bool, sequences: list[SequenceData]):
     """The evaluated frames of every sequence, in order, each deskewed and projected once."""
     for seq in sequences:
         for frame in data.evaluated_frames(seq.split):
@@ -165,25 +173,40 @@ def _eval_frames(task: str, variant_mc: bool, sequences: list[SequenceData]):
                              proj.valid, {name: (s[winner], i[winner]) for name, (s, i) in refs.items()})
 
 
+def _predict(task: str, model, inputs: tuple, valid: np.ndarray | None, inference: InferenceParams,
+             diag: PredictionDiagnostics | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
+    """(semantic, instance) of one frame as predicted, and the same on the scored elements (2D:
+    the valid pixels; 3D: every point)."""
+    if task in TASKS_2D:
+        sem, inst = model.predict(*inputs, inference=inference, diagnostics=diag)
+        return sem, inst, sem[valid], inst[valid]
+    sem = model.predict(*inputs)
+    if diag is not None:
+        diag.add_pixels(sem)
+    return sem, None, sem, None
+
+
 def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[SequenceData],
-                    panoptic_min_points: int = 1,
-                    keep: Callable[[int, Prediction], None] | None = None) -> tuple[dict[str, list[FrameCounts]], float]:
+                    panoptic_min_points: int = 1, keep: Callable[[int, Prediction], None] | None = None,
+                    inference: InferenceParams | None = None,
+                    diagnostics: list[PredictionDiagnostics] | None = None) -> tuple[dict[str, list[FrameCounts]], float]:
     """Counts per frame for each reference ({reference: [FrameCounts per model]}) and the share of
     predicted ignore labels (255; a model never predicts ignore, so it must be 0); ``sequences``
     carry the reference variant's labels. Each frame is loaded, deskewed and projected once for
     all the models; each prediction goes to ``keep(model index, prediction)`` as it is made (a
-    writer saves it) and is not held: memory does not grow with the frames."""
+    writer saves it) and is not held: memory does not grow with the frames. ``diagnostics``, one
+    per model, collect what each predicts (against the truth, else the protocol's labels)."""
     check_task(task)
+    inference = inference or InferenceParams()
     per_ref: list[dict[str, tuple[list, list, list]]] = [{} for _ in models]
     ignored = predicted = 0
-    for ev in _eval_frames(task, variant_mc, sequences):
+    for ev in evaluation_frames(task, variant_mc, sequences):
         for m, model in enumerate(models):
-            if task in TASKS_2D:
-                sem, inst = model.predict(*ev.inputs)
-                p_sem, p_inst = sem[ev.valid], inst[ev.valid]
-            else:
-                sem, inst = model.predict(*ev.inputs), None
-                p_sem, p_inst = sem, None
+            diag = None if diagnostics is None else diagnostics[m]
+            sem, inst, p_sem, p_inst = _predict(task, model, ev.inputs, ev.valid, inference, diag)
+            if diag is not None:
+                diag.reference += np.bincount(ev.refs.get("truth", ev.refs["protocol"])[0].astype(np.int64),
+                                              minlength=256)[:len(diag.reference)]
             ignored += int((sem == labels.IGNORE).sum())
             predicted += sem.size
             if keep is not None:
@@ -199,3 +222,32 @@ def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[S
         for name, (frames_, cms, pqs) in refs.items():
             counts.setdefault(name, []).append(FrameCounts.collect(frames_, cms, pqs if task == "panoptic2d" else None))
     return counts, ignored / max(predicted, 1)
+
+
+def training_diagnostics(task: str, variant_mc: bool, models: list, sequences: list[SequenceData], n_frames: int,
+                         inference: InferenceParams | None = None) -> list[PredictionDiagnostics]:
+    """What each model predicts on ``n_frames`` of the variant's training frames (spread evenly
+    over them, in sequence order) against the variant's own labels (``sequences`` carry them):
+    does it fit what it was trained on?"""
+    check_task(task)
+    inference = inference or InferenceParams()
+    out = [PredictionDiagnostics(inference.score_threshold) for _ in models]
+    keys = [(s, int(f)) for s in sequences for f in data.training_frames(s.labels, s.split)]
+    if not keys or n_frames <= 0:
+        return out
+    chosen = np.unique(np.linspace(0, len(keys) - 1, min(n_frames, len(keys))).round().astype(int))
+    for k in chosen:
+        seq, frame = keys[int(k)]
+        j = seq.labels.index(frame)
+        if task in TASKS_2D:
+            i = int(data.positions(seq.inputs.frames, [frame], f"inputs {seq.inputs.sequence}")[0])
+            valid = seq.inputs.valid[i]
+            inputs, ref = (seq.inputs.channels[i].astype(np.float32), valid), seq.labels.semantic[j][valid]
+        else:
+            scan = seq.drive.scan(frame)
+            xyz = scan_at_reference(seq.drive, frame, seq.track, variant_mc, scan)
+            inputs, valid, ref = (xyz, scan.intensity), None, seq.labels.points(j)[0]
+        for model, diag in zip(models, out):
+            _predict(task, model, inputs, valid, inference, diag)
+            diag.reference += np.bincount(np.asarray(ref, np.int64), minlength=256)[:len(diag.reference)]
+    return out

@@ -481,6 +481,15 @@ $defs:
         default: [b1_r50_f10_mc, b2_r50_f10_mc, xdmap_r50_f10_mc]
       reference_variant: {type: string, pattern: "^xdmap_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$", default: xdmap_r50_f10_mc, description: "The paper's protocol: these XD-MAP labels of the test frames are the reference of the *_protocol tables."}
       bootstrap_samples: {type: integer, minimum: 100, default: 1000, description: Resamples of the evaluated frames for the confidence intervals.}
+      diagnostic_frames: {type: integer, minimum: 0, maximum: 10000, default: 20, description: "Training frames (spread evenly) on which the evaluation log shows what each model predicts per class, beside the test frames (xdmap.learn.diagnostics); 0: test frames only."}
+      inference:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "Mask2Former's panoptic inference (2D panoptic models)."
+        properties:
+          score_threshold: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "A query is kept when its most likely class is an object class with probability above this (Mask2Former's object_mask_threshold, 0.8)."}
+          overlap_threshold: {type: number, minimum: 0, maximum: 1, default: 0.8, description: "A kept query's segment is dropped when the pixels it wins are fewer than this share of its own mask (Mask2Former's overlap_threshold, 0.8)."}
       augment:
         type: object
         additionalProperties: false
@@ -507,6 +516,7 @@ $defs:
       epochs: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "If set, steps = epochs x the training frames at the full frame rate / batch_size (the same for every variant); steps is then ignored."}
       steps: {type: integer, minimum: 1, default: 300, description: "Optimiser steps, the same for every variant (a lower rate means fewer distinct samples, not fewer steps)."}
       batch_size: {type: integer, minimum: 1, default: 4, description: Samples per step.}
+      crop_columns: {type: integer, minimum: 0, default: 0, description: "Each sample cropped to this many columns (wrapping at the seam) centred on a labelled pixel: a class drawn uniformly among those the frame's labels hold, background included, then one of its pixels; the same rule for every label set. 0: whole frames."}
       lr: {type: number, exclusiveMinimum: 0, default: 0.002, description: Base learning rate (AdamW).}
       backbone_multiplier: {type: number, exclusiveMinimum: 0, default: 0.4, description: Factor on the backbone's learning rate.}
       weight_decay: {type: number, minimum: 0, default: 0.05, description: AdamW weight decay.}
@@ -530,6 +540,7 @@ $defs:
       epochs: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "If set, steps = epochs x the training frames at the full frame rate / batch_size (the same for every variant); steps is then ignored."}
       steps: {type: integer, minimum: 1, default: 300, description: "Optimiser steps, the same for every variant (a lower rate means fewer distinct samples, not fewer steps)."}
       batch_size: {type: integer, minimum: 1, default: 4, description: Samples per step.}
+      crop_columns: {type: integer, minimum: 0, default: 0, description: "Each sample cropped to this many columns (wrapping at the seam) centred on a labelled pixel: a class drawn uniformly among those the frame's labels hold, background included, then one of its pixels; the same rule for every label set. 0: whole frames."}
       lr: {type: number, exclusiveMinimum: 0, default: 0.002, description: Base learning rate (AdamW).}
       backbone_multiplier: {type: number, exclusiveMinimum: 0, default: 0.4, description: Factor on the backbone's learning rate.}
       weight_decay: {type: number, minimum: 0, default: 0.05, description: AdamW weight decay.}
@@ -585,11 +596,13 @@ $defs:
       num_attention_heads: {type: integer, minimum: 1, default: 4, description: Attention heads of the decoders.}
       dim_feedforward: {type: integer, minimum: 1, default: 128, description: Decoder feed-forward width.}
       num_queries: {type: integer, minimum: 1, default: 16, description: Object queries.}
-      train_num_points: {type: integer, minimum: 1, default: 4096, description: Points sampled per mask for the mask loss.}
+      train_num_points: {type: integer, minimum: 0, default: 0, description: "Labelled pixels drawn per image (uniformly) for the matching and the mask losses; 0: every labelled pixel. Pixels that no target mask holds (ignore, no return) never count (xdmap.learn.mask_loss)."}
       class_weight: {type: number, minimum: 0, default: 2.0, description: Weight of the classification loss.}
       mask_weight: {type: number, minimum: 0, default: 5.0, description: Weight of the mask BCE loss.}
       dice_weight: {type: number, minimum: 0, default: 5.0, description: Weight of the mask dice loss.}
       no_object_weight: {type: number, minimum: 0, default: 0.1, description: Classification weight of the no-object class.}
+      pixel_ce_weight: {type: number, minimum: 0, default: 2.0, description: "Weight of the auxiliary per-pixel cross-entropy on the semantic inference's class scores, on every decoder layer (0: off, as Mask2Former)."}
+      column_scale: {type: integer, minimum: 1, maximum: 8, default: 1, description: "Each input column repeated this many times before the network, the mask logits averaged back per column: a mask cell 4 / column_scale columns wide (a 1-column pole fills its cell at 4; the cost grows about as the factor)."}
       pretrained: {type: [string, "null"], default: null, description: "A local checkpoint folder (save_pretrained output) to start from; null trains from scratch. Nothing is downloaded."}
   cylinder3d:
     type: object
@@ -645,3 +658,30 @@ $defs:
           variant: {type: string, pattern: "^xdmap_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$", default: xdmap_r50_f10_mc, description: "The XD-MAP variant rendered, scored and trained at every resolution (one of labels.variants)."}
           train_steps: {type: integer, minimum: 2, maximum: 100, default: 10, description: "Optimiser steps timed per model and resolution on one batch's worth of the variant's training frames (CPU, training.threads); the mean of the steps after the first (one-off allocations) is reported."}
           scan_timing_every: {type: integer, minimum: 1, default: 10, description: "Every n-th frame's LiDAR scan is simulated once more alone and timed (the simulation's time per frame also holds the camera's)."}
+      learning_curves:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "Learning-curve study (target learning_curves; README: Studies): each task's seed-0 model of each variant trained at every budget (a factor on its steps and warm-up) and scored on the test frames against the truth; budget 1 is the main run's model."
+        properties:
+          tasks:
+            type: array
+            items: {enum: [semantic2d, panoptic2d, semantic3d]}
+            minItems: 1
+            uniqueItems: true
+            default: [semantic2d, panoptic2d, semantic3d]
+            description: Tasks whose curves are drawn.
+          variants:
+            type: array
+            description: "Variants trained at every budget, best first by the paper (the ordering table checks that order); each must be trained by every task of the study."
+            items: {type: string, pattern: "^(xdmap|b1|b2)_r[0-9]+_f[0-9]+(p[0-9]+)?_(mc|nomc)$"}
+            minItems: 1
+            uniqueItems: true
+            default: [xdmap_r50_f10_mc, b2_r50_f10_mc, b1_r50_f10_mc]
+          budgets:
+            type: array
+            description: "Factors on each task's steps (or epochs) and warm-up; 1 (the main run's model) must be among them."
+            items: {type: number, exclusiveMinimum: 0, maximum: 100}
+            minItems: 2
+            uniqueItems: true
+            default: [0.5, 1, 2, 4]

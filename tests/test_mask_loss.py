@@ -1,0 +1,115 @@
+"""The set loss of xdmap.learn.mask_loss: pixels that no target holds (ignore, no return) take
+no part in any term, the matching is Hungarian on the stated costs, a perfect prediction's mask
+terms vanish, and the draw of num_points keeps only labelled pixels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from xdmap.learn import mask_loss, range2d
+from xdmap.learn.mask_loss import LossWeights
+
+torch.set_num_threads(1)
+I = 255
+
+
+def _frame(seed: int, h: int = 8, w: int = 16):
+    """A random frame's labels (a pole, a sign, background, ignore and no-return pixels) and a
+    random prediction of 5 queries at full resolution on 2 layers."""
+    rng = np.random.default_rng(seed)
+    sem = np.zeros((h, w), np.int64)
+    ins = np.zeros((h, w), np.int64)
+    sem[:, 3] = 1
+    ins[:, 3] = 7
+    sem[1:3, 9:12] = 3
+    ins[1:3, 9:12] = 9
+    sem[:, 13:] = I  # outside the camera's view
+    valid = rng.random((h, w)) > 0.2
+    t = [torch.from_numpy(a)[None] for a in (sem, ins, valid)]
+    cls = [torch.randn(1, 5, 5, generator=torch.Generator().manual_seed(seed + k), requires_grad=True) for k in (0, 1)]
+    masks = [torch.randn(1, 5, h, w, generator=torch.Generator().manual_seed(seed + 7 + k), requires_grad=True)
+             for k in (0, 1)]
+    return t, cls, masks, (sem != I) & valid
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), task=st.sampled_from(["semantic", "panoptic"]), scale=st.floats(0.1, 50.0))
+def test_an_unscored_pixel_changes_no_loss(seed, task, scale):
+    (sem, ins, valid), cls, masks, scored = _frame(seed)
+    mask_labels, class_labels = range2d.targets(sem, ins, valid, task)
+    weights = LossWeights(pixel_ce_weight=2.0)
+    before, _ = mask_loss.total_loss(cls, masks, mask_labels, class_labels, weights)
+    before.backward()
+    for m in masks:  # no gradient reaches an unscored pixel
+        assert float(m.grad[0][:, ~torch.from_numpy(scored)].abs().max()) == 0.0
+    noise = torch.from_numpy(np.where(scored, 0.0, scale).astype(np.float32))
+    changed = [(m + noise * torch.randn_like(m)).detach() for m in masks]
+    after, _ = mask_loss.total_loss([c.detach() for c in cls], changed, mask_labels, class_labels, weights)
+    assert float(after) == pytest.approx(float(before.detach()), rel=1e-6, abs=1e-6)
+
+
+def test_a_scored_pixel_does_change_the_loss():
+    (sem, ins, valid), cls, masks, scored = _frame(3)
+    mask_labels, class_labels = range2d.targets(sem, ins, valid, "semantic")
+    w = LossWeights()
+    before, _ = mask_loss.total_loss(cls, masks, mask_labels, class_labels, w)
+    r, c = np.argwhere(scored)[0]
+    bumped = [m.detach().clone() for m in masks]
+    for m in bumped:
+        m[0, :, r, c] += 5.0
+    after, _ = mask_loss.total_loss(cls, bumped, mask_labels, class_labels, w)
+    assert float(after.detach()) != pytest.approx(float(before.detach()))
+
+
+def test_a_perfect_prediction_leaves_only_the_unavoidable_terms():
+    (sem, ins, valid), _, _, _ = _frame(5)
+    mask_labels, class_labels = range2d.targets(sem, ins, valid, "panoptic")
+    m = mask_labels[0]  # background, pole 7, sign 9
+    q = 5
+    logits = torch.full((1, q, *m.shape[1:]), -40.0)
+    logits[0, :len(m)] = torch.where(m > 0, 40.0, -40.0)
+    cls = torch.full((1, q, 5), -40.0)
+    cls[0, torch.arange(len(m)), class_labels[0]] = 40.0
+    cls[0, len(m):, 4] = 40.0  # the other queries say no object
+    total, terms = mask_loss.total_loss([cls], [logits], mask_labels, class_labels, LossWeights(pixel_ce_weight=1.0))
+    assert terms["ce"] < 1e-6 and terms["mask"] < 1e-6 and terms["pixel_ce"] < 1e-6
+    # dice: 1 - (2|m| + 1) / (2|m| + 1) = 0 exactly at saturated probabilities
+    assert terms["dice"] < 1e-6 and float(total) < 1e-5
+
+
+def test_matching_pairs_each_target_with_the_query_that_predicts_it():
+    mask_labels = [torch.tensor([[[1.0, 1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0, 1.0]]])]  # [M=2, 1, 4]
+    class_labels = [torch.tensor([0, 1])]
+    t = mask_loss.image_targets(mask_labels[0], class_labels[0])
+    logits = torch.tensor([[-9.0, -9.0, 9.0, 9.0], [0.0, 0.0, 0.0, 0.0], [9.0, 9.0, -9.0, -9.0]])
+    cls = torch.zeros(3, 5)
+    q, m = mask_loss.match(cls, logits, t, LossWeights())
+    assert dict(zip(m.tolist(), q.tolist())) == {0: 2, 1: 0}
+
+
+def test_num_points_draws_only_labelled_pixels_and_all_when_fewer():
+    (sem, ins, valid), _, _, scored = _frame(11)
+    mask_labels, class_labels = range2d.targets(sem, ins, valid, "semantic")
+    torch.manual_seed(0)
+    t = mask_loss.image_targets(mask_labels[0], class_labels[0], num_points=10)
+    assert len(t.index) == 10 and scored.ravel()[t.index.numpy()].all()
+    assert (t.masks.sum(0) == 1).all()  # every drawn pixel belongs to exactly one target
+    everything = mask_loss.image_targets(mask_labels[0], class_labels[0], num_points=10_000)
+    np.testing.assert_array_equal(everything.index.numpy(), np.flatnonzero(scored.ravel()))
+    np.testing.assert_array_equal(everything.pixel_class.numpy(), sem[0].numpy().ravel()[np.flatnonzero(scored.ravel())])
+
+
+def test_an_image_without_targets_only_teaches_no_object():
+    mask_labels = [torch.zeros((0, 4, 8))]
+    class_labels = [torch.zeros(0, dtype=torch.int64)]
+    cls = torch.zeros(1, 3, 5, requires_grad=True)
+    masks = torch.randn(1, 3, 4, 8, requires_grad=True)
+    total, terms = mask_loss.total_loss([cls], [masks], mask_labels, class_labels, LossWeights(pixel_ce_weight=1.0))
+    total.backward()
+    assert terms["mask"] == terms["dice"] == terms["pixel_ce"] == 0.0
+    assert terms["ce"] == pytest.approx(np.log(5.0), rel=1e-6)  # uniform logits, target no object
+    assert masks.grad is None or float(masks.grad.abs().max()) == 0.0
