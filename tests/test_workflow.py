@@ -528,7 +528,21 @@ def test_tables_2_and_3_hold_the_papers_rows_with_ours_and_the_papers_values(run
         assert row["mIoU"] == pytest.approx(m.summary["protocol"]["mIoU"]["mean"], abs=1e-9)
         assert len(m.summary["truth"]["mIoU"]["seeds"]) == 2
     claims = pd.read_csv(run / "results" / "tables" / "claims.csv")
-    assert set(claims["verdict"]) <= {"reproduced", "refuted", "inconclusive"}
+    assert set(claims["verdict"]) <= {"reproduced", "refuted", "inconclusive", "not measurable"}
+    # a claim is not measurable exactly when one of its models predicts nothing of a class the
+    # test frames hold (or all its terms score 0); the toy models of ci often do
+    from xdmap.learn.experiments import METRICS, claims_list, silent_classes
+    from xdmap.metrics.scores import scores
+
+    for claim, row in zip(claims_list(), claims.itertuples()):
+        metric = METRICS[claim.metric][1]
+        per = [artifacts.load_model_metrics(run / "results" / "metrics" / t / f"{v}.json")[0].counts["truth"]
+               for _, t, v in claim.terms]
+        silent = any(silent_classes(c, metric) for counts in per for c in counts)
+        zero = all(not scores(c)[metric] > 0 for counts in per for c in counts)
+        assert (row.verdict == "not measurable") == (silent or zero), (row.claim, row.metric, row.why)
+        if silent:
+            assert " predicts no " in row.why
     assert set(claims["metric"]) == {"2D mIoU", "PQ_th", "3D mIoU"} and len(claims) == 26
     much = claims[claims["claim"].str.startswith("XD-MAP >>")]
     assert much["paper_delta"].round(1).tolist() == [19.5, 19.5, 32.3]
@@ -601,6 +615,53 @@ def test_predictions_equal_to_the_reference_score_100(run):
         s = scores(counts[ref][0])
         assert s["mIoU"] == 100 and s["PQ_th"] == 100 and s["SQ_th"] == 100, (ref, s)
         assert len(counts[ref][0].frames) == sum(int(x.split["evaluate"].sum()) for x in seqs)
+
+
+def test_the_learning_curves_reuse_the_main_models_and_score_each_budget(run, tmp_path):
+    """snakemake learning_curves on a copy of the ci run: it trains only the budgets other than 1
+    (budget 1 is the main run's seed-0 model), and the table holds each point's steps and its
+    score, budget 1's equal to the main run's seed 0."""
+    import shutil
+
+    from xdmap.metrics.scores import scores
+    from xdmap.studies.learning_curves import LearningCurves
+
+    work = tmp_path / "work"
+    shutil.copytree(run, work, symlinks=True)
+    curves = LearningCurves.from_config(CI)
+    plan = _snakemake(work, "--dry-run", "learning_curves")
+    assert plan.returncode == 0, plan.stderr[-3000:]
+    assert planned_jobs(plan.stdout + plan.stderr) == {
+        "learning_curve_train": len(curves.trained()), "learning_curve_evaluate": len(curves.metrics()),
+        "learning_curves": 1}
+    result = _snakemake(work, "learning_curves")
+    assert result.returncode == 0, result.stderr[-4000:]
+    table = pd.read_csv(work / "results/tables/learning_curves.csv")
+    section = CI["training"]["semantic2d"]
+    assert len(table) == len(curves.tasks) * len(curves.variants) * len(curves.budgets) == 4
+    assert sorted(zip(table["variant"], table["budget"], table["steps"])) == sorted(
+        (v, b, int(round(section["steps"] * b))) for v in curves.variants for b in (0.5, 1.0))
+    assert (table["metric"] == "mIoU").all() and table["score"].between(0, 100).all()
+    for variant in curves.variants:
+        main, _ = artifacts.load_model_metrics(work / f"results/metrics/semantic2d/{variant}.json")
+        x1 = table[(table["variant"] == variant) & (table["budget"] == 1.0)]["score"].item()
+        assert x1 == pytest.approx(scores(main.counts["truth"][0])["mIoU"], abs=0.051)  # the table's 1 decimal
+    ordering = pd.read_csv(work / "results/tables/learning_curves_ordering.csv")
+    assert ordering["budget"].tolist() == [0.5, 1.0] and set(ordering.columns) >= {"holds", *curves.variants}
+    image = io.load_png(work / "results/figures/learning_curves.png")
+    assert image.shape[0] > 200 and len(np.unique(image.reshape(-1, image.shape[-1]), axis=0)) > 20  # drawn
+    assert not (work / "results/studies/learning_curves/predictions").exists()  # temporary
+
+
+def test_the_recipe_probe_trains_without_the_holdout_and_scores_its_training_frames(run):
+    from xdmap.learn.probe import run_probe
+
+    out = run_probe(run / "results", "semantic2d", "xdmap_r50_f10_mc", "ci_b", [("steps", 3)], every=4)
+    split = artifacts.load_tables(artifacts.SPLIT, [run / "results/ci_a/split.parquet"])["ci_a"]
+    labels_a = artifacts.load_labels(run / "results/labels/xdmap_r50_f10_mc/ci_a/labels.npz")
+    trained = sorted(set(split.loc[split["split"] == "train", "frame"]) & set(labels_a.frames.tolist()))
+    assert out["steps"] == 3 and out["frames_trained"] == len(trained)  # ci_a's training frames alone
+    assert out["frames_scored"] > 0 and 0 <= out["mIoU"] <= 100 and out["set"] == {"steps": 3}
 
 
 def test_training_is_deterministic(run, tmp_path):

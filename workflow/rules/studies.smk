@@ -259,3 +259,108 @@ rule resolution_table:
 rule resolution_study:
     input:
         STUDY.outputs(),
+
+
+# The learning-curve study (`snakemake --cores 2 learning_curves`; xdmap.studies.learning_curves):
+# the headline variants of each task trained at several budgets (factors on the steps), seed 0,
+# scored against the truth; budget x1 is the main run's seed-0 model.
+from xdmap.studies import learning_curves
+
+CURVES = learning_curves.LearningCurves.from_config(config)
+
+
+wildcard_constraints:
+    budget="x[0-9]+(p[0-9]+)?",
+
+
+rule learning_curve_train:
+    input:
+        unpack(training_inputs),
+        split_check="results/split_check.json",
+    output:
+        model="results/studies/learning_curves/models/{task}/{variant}/{budget}/model.pt",
+        normalisation="results/studies/learning_curves/models/{task}/{variant}/{budget}/normalisation.yaml",
+        config="results/studies/learning_curves/models/{task}/{variant}/{budget}/train_config.yaml",
+        curve_csv="results/studies/learning_curves/models/{task}/{variant}/{budget}/loss.csv",
+        curve_png="results/studies/learning_curves/models/{task}/{variant}/{budget}/loss.png",
+    log:
+        "results/logs/learning_curve_train/{task}/{variant}/{budget}.log",
+    benchmark:
+        "results/benchmarks/learning_curve_train/{task}/{variant}/{budget}.tsv"
+    conda:
+        ENV
+    threads: config["training"]["threads"]
+    resources:
+        mem_mb=mem_mb_of("train"),
+        runtime=lambda w: int(
+            training_runtime(w) * learning_curves.budget_factor(w.budget)
+        )
+        + 1,
+        gpu=training_gpus,
+    params:
+        training=training_params,
+        seed=config["seed"],
+    script:
+        "../scripts/learning_curve_train.py"
+
+
+rule learning_curve_evaluate:
+    input:
+        unpack(lambda w: CURVES.evaluation_inputs(config, w.task, w.variant, w.budget)),
+        split_check="results/split_check.json",
+    output:
+        metrics="results/studies/learning_curves/metrics/{task}/{variant}/{budget}.json",
+        predictions=temp(
+            directory(
+                "results/studies/learning_curves/predictions/{task}/{variant}/{budget}"
+            )
+        ),
+    log:
+        "results/logs/learning_curve_evaluate/{task}/{variant}/{budget}.log",
+    benchmark:
+        "results/benchmarks/learning_curve_evaluate/{task}/{variant}/{budget}.tsv"
+    conda:
+        ENV
+    threads: config["training"]["threads"]
+    resources:
+        mem_mb=mem_mb_of("evaluate"),
+        runtime=runtime_of("evaluate"),
+        gpu=training_gpus,
+    params:
+        training=targets.evaluation_params(config),
+        panoptic_min_points=config["labels"]["panoptic_min_points"],
+    script:
+        "../scripts/learning_curve_evaluate.py"
+
+
+rule learning_curves:
+    input:
+        metrics=CURVES.metrics(),
+        configs=CURVES.train_configs(),
+    output:
+        table_csv=report(
+            "results/tables/learning_curves.csv",
+            caption="../report/learning_curves.rst",
+            category="Studies",
+        ),
+        table_md="results/tables/learning_curves.md",
+        ordering_csv="results/tables/learning_curves_ordering.csv",
+        ordering_md="results/tables/learning_curves_ordering.md",
+        figure=report(
+            "results/figures/learning_curves.png",
+            caption="../report/learning_curves.rst",
+            category="Studies",
+        ),
+    log:
+        "results/logs/learning_curves.log",
+    benchmark:
+        "results/benchmarks/learning_curves.tsv"
+    conda:
+        ENV
+    resources:
+        mem_mb=mem_mb_of("model_tables"),
+        runtime=runtime_of("model_tables"),
+    params:
+        order=list(CURVES.variants),
+    script:
+        "../scripts/learning_curves.py"
