@@ -113,3 +113,31 @@ def test_an_image_without_targets_only_teaches_no_object():
     assert terms["mask"] == terms["dice"] == terms["pixel_ce"] == 0.0
     assert terms["ce"] == pytest.approx(np.log(5.0), rel=1e-6)  # uniform logits, target no object
     assert masks.grad is None or float(masks.grad.abs().max()) == 0.0
+
+
+def test_pixel_class_weights_make_a_weighted_mean_of_the_pixel_cross_entropy():
+    (sem, ins, valid), cls, masks, scored = _frame(21)
+    mask_labels, class_labels = range2d.targets(sem, ins, valid, "semantic")
+    t = mask_loss.image_targets(mask_labels[0], class_labels[0])
+    plain = mask_loss.layer_loss(cls[0], masks[0], [t], (8, 16), LossWeights(pixel_ce_weight=1.0))["pixel_ce"]
+    ones = mask_loss.layer_loss(cls[0], masks[0], [t], (8, 16),
+                                LossWeights(pixel_ce_weight=1.0, pixel_class_weights=(1.0, 1.0, 1.0, 1.0)))["pixel_ce"]
+    assert float(ones.detach()) == pytest.approx(float(plain.detach()), rel=1e-6)
+    # by hand: the class scores of the semantic inference, normalised, at the sign's pixels alone
+    only_sign = mask_loss.layer_loss(cls[0], masks[0], [t], (8, 16),
+                                     LossWeights(pixel_ce_weight=1.0, pixel_class_weights=(0.0, 0.0, 0.0, 5.0)))
+    probs = cls[0][0].softmax(-1)[:, :-1]
+    flat = masks[0][0].flatten(1)[:, t.index]
+    s = torch.einsum("qc,qp->cp", probs, flat.sigmoid())
+    s = s / s.sum(0, keepdim=True)
+    sign = t.pixel_class == 3
+    assert float(only_sign["pixel_ce"].detach()) == pytest.approx(float(-s[3, sign].log().mean().detach()), rel=1e-5)
+
+
+def test_balanced_class_weights_have_a_pixel_mean_of_one():
+    w = range2d.balanced_class_weights(np.array([900, 80, 5, 15]), 0.5)
+    f = np.array([900, 80, 5, 15]) / 1000
+    assert float((f * np.array(w)).sum()) == pytest.approx(1.0)
+    assert w[2] / w[0] == pytest.approx((900 / 5) ** 0.5)
+    assert range2d.balanced_class_weights(np.array([10, 0, 5, 5]), 1.0)[1] == pytest.approx(4 / 3)  # absent: the max
+    assert range2d.balanced_class_weights(np.array([10, 0, 5, 5]), 0.0) == (1.0, 1.0, 1.0, 1.0)

@@ -226,6 +226,16 @@ class RangeSet:
         inputs = self.parts[p][0]
         return inputs.sequence, int(inputs.frames[i])
 
+    def class_pixels(self, n_classes: int) -> np.ndarray:
+        """[n_classes] int64 labelled pixels (with a return, not ignore) of each class over every
+        sample, counted frame by frame."""
+        counts = np.zeros(n_classes, np.int64)
+        for p, i, j in self.items:
+            inputs, rendered, _ = self.parts[p]
+            sem = rendered.semantic[j][inputs.valid[i]]
+            counts += np.bincount(sem[sem != labels.IGNORE].astype(np.int64), minlength=n_classes)[:n_classes]
+        return counts
+
     def sample(self, k: int) -> RangeSample:
         p, i, j = self.items[k]
         inputs, rendered, _ = self.parts[p]

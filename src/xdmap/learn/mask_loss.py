@@ -42,7 +42,9 @@ EPS = 1e-6
 class LossWeights:
     """class_weight, mask_weight, dice_weight, no_object_weight: Mask2Former's (also the matcher's
     costs); pixel_ce_weight: the auxiliary per-pixel cross-entropy (0: off); num_points: scored
-    pixels drawn per image for matching and the mask losses (0: all of them)."""
+    pixels drawn per image for matching and the mask losses (0: all of them);
+    pixel_class_weights: per class, the weight of its pixels in the pixel cross-entropy (a
+    weighted mean; None: all 1)."""
 
     class_weight: float = 2.0
     mask_weight: float = 5.0
@@ -50,6 +52,7 @@ class LossWeights:
     no_object_weight: float = 0.1
     pixel_ce_weight: float = 0.0
     num_points: int = 0
+    pixel_class_weights: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,13 +148,17 @@ def layer_loss(class_logits: "torch.Tensor", mask_logits: "torch.Tensor", target
         if w.pixel_ce_weight > 0 and len(t.index):
             scores = torch.einsum("qc,qp->cp", probs[k], logits.sigmoid())
             scores = scores / scores.sum(0, keepdim=True).clamp_min(EPS)
-            pixel_terms = pixel_terms - scores.clamp_min(EPS).log()[t.pixel_class.to(flat.device),
-                                                                     torch.arange(len(t.index), device=flat.device)].sum()
-            n_pixels += len(t.index)
+            pc = t.pixel_class.to(flat.device)
+            nll = -scores.clamp_min(EPS).log()[pc, torch.arange(len(t.index), device=flat.device)]
+            if w.pixel_class_weights is None:
+                pixel_terms, n_pixels = pixel_terms + nll.sum(), n_pixels + len(t.index)
+            else:
+                wi = torch.tensor(w.pixel_class_weights, dtype=nll.dtype, device=nll.device)[pc]
+                pixel_terms, n_pixels = pixel_terms + (wi * nll).sum(), n_pixels + float(wi.sum())
     weight = torch.ones(no_object + 1, device=class_logits.device)
     weight[-1] = w.no_object_weight
     ce = F.cross_entropy(class_logits.transpose(1, 2), target_class, weight=weight)
-    return {"ce": ce, "mask": bce / n_masks, "dice": dice / n_masks, "pixel_ce": pixel_terms / max(n_pixels, 1)}
+    return {"ce": ce, "mask": bce / n_masks, "dice": dice / n_masks, "pixel_ce": pixel_terms / (n_pixels if n_pixels > 0 else 1.0)}
 
 
 def total_loss(class_layers: list["torch.Tensor"], mask_layers: list["torch.Tensor"], mask_labels: list["torch.Tensor"],

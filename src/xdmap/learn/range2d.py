@@ -66,7 +66,9 @@ class Mask2FormerParams:
     dim_feedforward, num_queries. Loss (:mod:`xdmap.learn.mask_loss`): train_num_points (labelled
     pixels drawn per image for matching and the mask losses; 0: every labelled pixel),
     class_weight, mask_weight, dice_weight, no_object_weight (Mask2Former's 2, 5, 5, 0.1) and
-    pixel_ce_weight (the auxiliary per-pixel cross-entropy; 0: off). column_scale: each input
+    pixel_ce_weight (the auxiliary per-pixel cross-entropy; 0: off) and pixel_ce_balance (its
+    class weights, (1 / frequency) ** balance of each class's pixels in the training labels,
+    scaled to a pixel mean of 1: :func:`balanced_class_weights`; 0: all 1). column_scale: each input
     column repeated this many times before the network, and the mask logits (H/4 x
     column_scale*W/4, upsampled bilinearly) averaged back over each column's copies, so that a
     mask cell is 4/column_scale columns wide instead of 4 (a 1-column pole no longer shares its
@@ -100,6 +102,7 @@ class Mask2FormerParams:
     dice_weight: float = 5.0
     no_object_weight: float = 0.1
     pixel_ce_weight: float = 2.0
+    pixel_ce_balance: float = 0.0
     column_scale: int = 1
     pretrained: str | None = None
 
@@ -163,6 +166,7 @@ def _check(p: Mask2FormerParams) -> None:
         need(getattr(p, name) >= 0.0, name, "a weight >= 0")
     need(p.class_weight + p.mask_weight + p.dice_weight > 0, "class_weight", "not all of class, mask, dice weights 0")
     need(0.0 < p.no_object_weight <= 1.0, "no_object_weight", "a weight in (0, 1]")
+    need(0.0 <= p.pixel_ce_balance <= 1.0, "pixel_ce_balance", "an exponent in [0, 1]")
 
 
 PAPER = Mask2FormerParams(
@@ -203,6 +207,20 @@ def model_config(params: Mask2FormerParams, in_channels: int = 5):
         dim_feedforward=params.dim_feedforward, num_queries=params.num_queries,
         class_weight=params.class_weight, mask_weight=params.mask_weight, dice_weight=params.dice_weight,
         no_object_weight=params.no_object_weight, column_scale=params.column_scale)
+
+
+def balanced_class_weights(pixels: np.ndarray, balance: float) -> tuple[float, ...]:
+    """Per class, (1 / f_c) ** balance for the classes' pixel shares f_c, scaled so that the
+    pixel-weighted mean is 1 (sum_c f_c w_c = 1); a class without pixels gets the largest weight
+    of the others (it weighs nothing in the loss then)."""
+    pixels = np.asarray(pixels, np.float64)
+    if pixels.sum() <= 0:
+        raise ValueError("balanced class weights: no labelled pixel")
+    f = pixels / pixels.sum()
+    w = np.where(f > 0, np.power(np.where(f > 0, f, 1.0), -balance), 0.0)
+    w = w / float((f * w).sum())
+    w = np.where(f > 0, w, w.max())
+    return tuple(float(x) for x in w)
 
 
 def _column_scale(model) -> int:

@@ -99,6 +99,14 @@ def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], trai
     torch.manual_seed(seed)
     model = build(task, model_section, norm, device)
     log.info("%s: %d parameters", task, sum(p.numel() for p in model.net.parameters()))
+    balance = float(model_section.get("pixel_ce_balance", 0.0)) if task in TASKS_2D else 0.0
+    if balance > 0:
+        from xdmap.learn.range2d import CLASSES, balanced_class_weights
+
+        pixels = dataset.class_pixels(len(CLASSES))
+        model.weights = dataclasses.replace(model.weights, pixel_class_weights=balanced_class_weights(pixels, balance))
+        log.info("%s: pixel cross-entropy class weights %s from the training labels' pixels %s", task,
+                 [round(x, 3) for x in model.weights.pixel_class_weights], pixels.tolist())
 
     def batch_loss(step: int):
         pick = step_rng(seed, "batch", step).integers(0, len(dataset), train.batch_size)
