@@ -40,3 +40,10 @@ split:
     - {name: west, city: town, polygon: [[40, 270], [165, 270], [165, 390], [40, 390]]}
   buffer_m: 100
   eval_every: 2
+
+# Training recipe (every other key: the schema's defaults, sized for 2 CPU cores). A default
+# frame holds a median of 34 thing instances, so the panoptic model needs more queries than
+# the schema's 16 (measured on seq3's held-out training frames: README, Models).
+training:
+  panoptic2d:
+    model: {num_queries: 64}

@@ -141,3 +141,15 @@ def test_balanced_class_weights_have_a_pixel_mean_of_one():
     assert w[2] / w[0] == pytest.approx((900 / 5) ** 0.5)
     assert range2d.balanced_class_weights(np.array([10, 0, 5, 5]), 1.0)[1] == pytest.approx(4 / 3)  # absent: the max
     assert range2d.balanced_class_weights(np.array([10, 0, 5, 5]), 0.0) == (1.0, 1.0, 1.0, 1.0)
+
+
+def test_balanced_mask_bce_weighs_a_masks_pixels_as_much_as_its_negatives():
+    logits = torch.tensor([[2.0, -1.0, 0.5, -3.0, 0.0, 1.0, -2.0, 0.0, 0.0, 0.0]])
+    goal = torch.tensor([[1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, goal, reduction="none")[0]
+    expected = 0.5 * float(bce[:2].mean()) + 0.5 * float(bce[2:].mean())
+    assert float(mask_loss._mask_bce(logits, goal, True)[0]) == pytest.approx(expected, rel=1e-6)
+    assert float(mask_loss._mask_bce(logits, goal, False)[0]) == pytest.approx(float(bce.mean()), rel=1e-6)
+    # the matching cost of a pair is its loss
+    assert float(mask_loss._pairwise_bce(logits, goal, True)[0, 0]) == pytest.approx(expected, rel=1e-6)
+    assert float(mask_loss._pairwise_bce(logits, goal, False)[0, 0]) == pytest.approx(float(bce.mean()), rel=1e-6)

@@ -44,7 +44,10 @@ class LossWeights:
     costs); pixel_ce_weight: the auxiliary per-pixel cross-entropy (0: off); num_points: scored
     pixels drawn per image for matching and the mask losses (0: all of them);
     pixel_class_weights: per class, the weight of its pixels in the pixel cross-entropy (a
-    weighted mean; None: all 1)."""
+    weighted mean; None: all 1); balanced_mask_bce: a mask's BCE (and its matching cost) is the
+    mean of its mean over the mask's pixels and its mean over the other scored pixels, so that a
+    20-pixel pole is not outweighed a thousand to one by its negatives (False: the mean over
+    all scored pixels, Mask2Former's)."""
 
     class_weight: float = 2.0
     mask_weight: float = 5.0
@@ -53,6 +56,7 @@ class LossWeights:
     pixel_ce_weight: float = 0.0
     num_points: int = 0
     pixel_class_weights: tuple[float, ...] | None = None
+    balanced_mask_bce: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,14 +86,31 @@ def image_targets(mask_labels: "torch.Tensor", class_labels: "torch.Tensor", num
     return ImageTargets(index, masks, class_labels.long(), pixel_class.long())
 
 
-def _pairwise_bce(logits: "torch.Tensor", masks: "torch.Tensor") -> "torch.Tensor":
-    """[Q,M] mean over the P pixels of BCE(logits_q, mask_m), of logits [Q,P] and masks [M,P]."""
+def _pairwise_bce(logits: "torch.Tensor", masks: "torch.Tensor", balanced: bool = False) -> "torch.Tensor":
+    """[Q,M] BCE(logits_q, mask_m) of logits [Q,P] and masks [M,P]: the mean over the P pixels, or
+    (balanced) the mean of the means over each mask's pixels and over the others."""
     import torch.nn.functional as F
 
     p = max(logits.shape[1], 1)
     pos = F.binary_cross_entropy_with_logits(logits, logits.new_ones(()).expand_as(logits), reduction="none")
     neg = F.binary_cross_entropy_with_logits(logits, logits.new_zeros(()).expand_as(logits), reduction="none")
-    return (pos @ masks.T + neg @ (1.0 - masks).T) / p
+    if not balanced:
+        return (pos @ masks.T + neg @ (1.0 - masks).T) / p
+    n_pos = masks.sum(-1).clamp_min(1.0)[None, :]
+    n_neg = (1.0 - masks).sum(-1).clamp_min(1.0)[None, :]
+    return 0.5 * (pos @ masks.T) / n_pos + 0.5 * (neg @ (1.0 - masks).T) / n_neg
+
+
+def _mask_bce(logits: "torch.Tensor", goal: "torch.Tensor", balanced: bool) -> "torch.Tensor":
+    """[K] BCE of matched logits [K,P] against their masks [K,P], as :func:`_pairwise_bce`."""
+    import torch.nn.functional as F
+
+    bce = F.binary_cross_entropy_with_logits(logits, goal, reduction="none")
+    if not balanced:
+        return bce.mean(1)
+    pos = (bce * goal).sum(1) / goal.sum(1).clamp_min(1.0)
+    neg = (bce * (1.0 - goal)).sum(1) / (1.0 - goal).sum(1).clamp_min(1.0)
+    return 0.5 * pos + 0.5 * neg
 
 
 def _pairwise_dice(logits: "torch.Tensor", masks: "torch.Tensor") -> "torch.Tensor":
@@ -112,7 +133,8 @@ def match(class_logits: "torch.Tensor", logits: "torch.Tensor", t: ImageTargets,
             empty = torch.zeros(0, dtype=torch.int64)
             return empty, empty
         cost = -w.class_weight * class_logits.softmax(-1)[:, t.classes]
-        cost = cost + w.mask_weight * _pairwise_bce(logits, t.masks) + w.dice_weight * _pairwise_dice(logits, t.masks)
+        cost = (cost + w.mask_weight * _pairwise_bce(logits, t.masks, w.balanced_mask_bce)
+                + w.dice_weight * _pairwise_dice(logits, t.masks))
         cost = torch.nan_to_num(cost, nan=1e9, posinf=1e9, neginf=-1e9).cpu().double().numpy()
         q, m = linear_sum_assignment(cost)
     return torch.as_tensor(q, dtype=torch.int64), torch.as_tensor(m, dtype=torch.int64)
@@ -142,7 +164,7 @@ def layer_loss(class_logits: "torch.Tensor", mask_logits: "torch.Tensor", target
         target_class[k, qi.to(class_logits.device)] = t.classes[mi].to(class_logits.device)
         if len(qi):
             matched, goal = logits[qi.to(flat.device)], masks[mi.to(flat.device)]
-            bce = bce + F.binary_cross_entropy_with_logits(matched, goal, reduction="none").mean(1).sum()
+            bce = bce + _mask_bce(matched, goal, w.balanced_mask_bce).sum()
             p = matched.sigmoid()
             dice = dice + (1.0 - (2.0 * (p * goal).sum(-1) + 1.0) / (p.sum(-1) + goal.sum(-1) + 1.0)).sum()
         if w.pixel_ce_weight > 0 and len(t.index):

@@ -68,7 +68,8 @@ class Mask2FormerParams:
     class_weight, mask_weight, dice_weight, no_object_weight (Mask2Former's 2, 5, 5, 0.1) and
     pixel_ce_weight (the auxiliary per-pixel cross-entropy; 0: off) and pixel_ce_balance (its
     class weights, (1 / frequency) ** balance of each class's pixels in the training labels,
-    scaled to a pixel mean of 1: :func:`balanced_class_weights`; 0: all 1). column_scale: each input
+    scaled to a pixel mean of 1: :func:`balanced_class_weights`; 0: all 1); balanced_mask_bce (a
+    mask's BCE as the mean of its positives' and its negatives' means). column_scale: each input
     column repeated this many times before the network, and the mask logits (H/4 x
     column_scale*W/4, upsampled bilinearly) averaged back over each column's copies, so that a
     mask cell is 4/column_scale columns wide instead of 4 (a 1-column pole no longer shares its
@@ -103,6 +104,7 @@ class Mask2FormerParams:
     no_object_weight: float = 0.1
     pixel_ce_weight: float = 2.0
     pixel_ce_balance: float = 0.0
+    balanced_mask_bce: bool = False
     column_scale: int = 1
     pretrained: str | None = None
 
@@ -139,6 +141,8 @@ def _check(p: Mask2FormerParams) -> None:
             need(isinstance(v, int) and not isinstance(v, bool), f.name, "an integer")
         elif f.type == "float":
             need(isinstance(v, (int, float)) and not isinstance(v, bool), f.name, "a number")
+        elif f.type == "bool":
+            need(isinstance(v, bool), f.name, "true or false")
     need(p.pretrained is None or isinstance(p.pretrained, (str, Path)), "pretrained", "a folder path or null")
     need(p.backbone in BACKBONES, "backbone", f"one of {BACKBONES}")
     need(len(p.depths) == 4 and all(d >= 1 for d in p.depths), "depths", "4 stage depths >= 1")
@@ -250,7 +254,8 @@ def loss_weights(params: Mask2FormerParams) -> "LossWeights":
 
     return LossWeights(class_weight=params.class_weight, mask_weight=params.mask_weight,
                        dice_weight=params.dice_weight, no_object_weight=params.no_object_weight,
-                       pixel_ce_weight=params.pixel_ce_weight, num_points=params.train_num_points)
+                       pixel_ce_weight=params.pixel_ce_weight, num_points=params.train_num_points,
+                       balanced_mask_bce=bool(params.balanced_mask_bce))
 
 
 def build_model(params: Mask2FormerParams, task: str, in_channels: int = 5) -> "Mask2FormerForUniversalSegmentation":

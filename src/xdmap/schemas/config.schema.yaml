@@ -603,6 +603,7 @@ $defs:
       no_object_weight: {type: number, minimum: 0, default: 0.1, description: Classification weight of the no-object class.}
       pixel_ce_weight: {type: number, minimum: 0, default: 2.0, description: "Weight of the auxiliary per-pixel cross-entropy on the semantic inference's class scores, on every decoder layer (0: off, as Mask2Former)."}
       pixel_ce_balance: {type: number, minimum: 0, maximum: 1, default: 0, description: "Class weights of the pixel cross-entropy: (1 / share of the class's pixels in the variant's training labels) ** this, scaled to a pixel mean of 1 (0: every pixel 1). Computed from each label set's own labels: one rule for all."}
+      balanced_mask_bce: {type: boolean, default: false, description: "A mask's BCE (loss and matching cost) as the mean of its mean over the mask's pixels and over the other labelled pixels, so that thin objects are not outweighed by their negatives (false: the mean over every labelled pixel, Mask2Former's)."}
       column_scale: {type: integer, minimum: 1, maximum: 8, default: 1, description: "Each input column repeated this many times before the network, the mask logits averaged back per column: a mask cell 4 / column_scale columns wide (a 1-column pole fills its cell at 4; the cost grows about as the factor)."}
       pretrained: {type: [string, "null"], default: null, description: "A local checkpoint folder (save_pretrained output) to start from; null trains from scratch. Nothing is downloaded."}
   cylinder3d:
