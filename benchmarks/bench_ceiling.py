@@ -18,13 +18,24 @@ REPO = Path(__file__).resolve().parents[1]
 SCALES = (1, 2, 4)
 
 
-def measure(results: Path, variant: str = "xdmap_r50_f10_mc") -> dict:
+def run_config(results: Path) -> dict | None:
+    """The run's effective config (RESULTS/config.yaml), else the default config's when RESULTS is
+    the checkout's results/ of a run that has not written it yet; None without either."""
     import yaml
 
+    from xdmap.config import load_config
+
+    if (results / "config.yaml").is_file():
+        return yaml.safe_load((results / "config.yaml").read_text())
+    if results.resolve() == (REPO / "results").resolve() and (results / "split_check.json").is_file():
+        return load_config(REPO / "config" / "config.yaml")
+    return None
+
+
+def measure(results: Path, config: dict, variant: str = "xdmap_r50_f10_mc") -> dict:
     from xdmap.learn.jobs import load_sequences
     from xdmap.learn.run import evaluation_frames
 
-    config = yaml.safe_load((results / "config.yaml").read_text())
     seqs = list(config["sequences"])
     data = load_sequences([results / f"inputs/mc/{s}/inputs.npz" for s in seqs],
                           [results / f"labels/{variant}/{s}/labels.npz" for s in seqs],
@@ -49,10 +60,11 @@ def measure(results: Path, variant: str = "xdmap_r50_f10_mc") -> dict:
 
 def main(results: list[str] | None = None) -> None:
     folder = Path(results[0]) if results else REPO / "results"
-    if not (folder / "config.yaml").is_file():
-        print(f"ceiling: no finished run at {folder} (run the workflow first)")
+    config = run_config(folder)
+    if config is None:
+        print(f"ceiling: no run at {folder} (run the workflow first)")
         return
-    m = measure(folder)
+    m = measure(folder, config)
     print(f"mask-resolution ceiling on {m['frames']} evaluated test frames of {folder} (truth instances):")
     for name, per in m["classes"].items():
         cells = ", ".join(f"column_scale {k}: mean {np.mean(v):.2f}, {100 * np.mean(np.array(v) > 0.5):.0f} % > 0.5"
