@@ -596,7 +596,7 @@ def test_predictions_equal_to_the_reference_score_100(run):
         def __init__(self, use_truth: bool):
             self.use_truth = use_truth
 
-        def predict(self, channels, valid):
+        def predict(self, channels, valid, inference=None, diagnostics=None):  # RangeModel.predict's signature
             for s in seqs:
                 for k, f in enumerate(s.inputs.frames):
                     if np.array_equal(s.inputs.channels[k].astype(np.float32), channels):
