@@ -11,7 +11,7 @@ from xdmap.learn.diagnostics import PredictionDiagnostics, log_lines
 def test_counts_queries_and_silent_classes():
     d = PredictionDiagnostics(score_threshold=0.5)
     d.add_pixels(np.array([0, 0, 1, 1, 1]))
-    d.reference += np.bincount([0, 0, 1, 2, 255], minlength=256)[:4]
+    d.add_reference(np.array([0, 0, 1, 2, 255]))
     d.add_pixels(np.array([0, 3]))
     probs = np.array([[0.1, 0.7, 0.0, 0.0, 0.2],   # pole, kept
                       [0.0, 0.4, 0.0, 0.1, 0.5],   # no object

@@ -31,13 +31,14 @@ class PredictionDiagnostics:
         self._scores: dict[int, list[float]] = {}
         self._peaks: dict[int, list[float]] = {}
 
-    def add_pixels(self, predicted: np.ndarray, reference: np.ndarray | None = None) -> None:
-        """One frame's predicted classes of its scored elements (and the reference's, if given;
-        ignore 255 is not counted)."""
+    def add_pixels(self, predicted: np.ndarray) -> None:
+        """One frame's predicted classes of its scored elements."""
         self.frames += 1
         self.predicted += np.bincount(np.asarray(predicted, np.int64).ravel(), minlength=256)[:N_CLASSES]
-        if reference is not None:
-            self.reference += np.bincount(np.asarray(reference, np.int64).ravel(), minlength=256)[:N_CLASSES]
+
+    def add_reference(self, reference: np.ndarray) -> None:
+        """One frame's reference classes of the same elements (ignore 255 is not counted)."""
+        self.reference += np.bincount(np.asarray(reference, np.int64).ravel(), minlength=256)[:N_CLASSES]
 
     def add_queries(self, probs: np.ndarray, peak: np.ndarray) -> None:
         """One image's query class probabilities [Q,C+1] (last: no object) and each query's

@@ -213,8 +213,7 @@ def evaluate_models(task: str, variant_mc: bool, models: list, sequences: list[S
             diag = None if diagnostics is None else diagnostics[m]
             sem, inst, p_sem, p_inst = _predict(task, model, ev.inputs, ev.valid, inference, diag)
             if diag is not None:
-                diag.reference += np.bincount(ev.refs.get("truth", ev.refs["protocol"])[0].astype(np.int64),
-                                              minlength=256)[:len(diag.reference)]
+                diag.add_reference(ev.refs.get("truth", ev.refs["protocol"])[0])
             ignored += int((sem == labels.IGNORE).sum())
             predicted += sem.size
             if keep is not None:
@@ -257,5 +256,5 @@ def training_diagnostics(task: str, variant_mc: bool, models: list, sequences: l
             inputs, valid, ref = (xyz, scan.intensity), None, seq.labels.points(j)[0]
         for model, diag in zip(models, out):
             _predict(task, model, inputs, valid, inference, diag)
-            diag.reference += np.bincount(np.asarray(ref, np.int64), minlength=256)[:len(diag.reference)]
+            diag.add_reference(ref)
     return out
