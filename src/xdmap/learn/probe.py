@@ -72,7 +72,11 @@ def run_probe(results: Path, task: str, variant: str, holdout: str, edits: list[
     from xdmap.variants import Variant
 
     if configfile is None:
-        config = yaml.safe_load((results / "config.yaml").read_text())  # the run's effective config
+        effective = results / "config.yaml"  # the run's effective config (rule effective_config)
+        if not effective.is_file():
+            raise FileNotFoundError(f"{effective}: no effective config of a run there; run the workflow, or name "
+                                    "the run's config with --configfile")
+        config = yaml.safe_load(effective.read_text())
     else:
         from xdmap.config import load_config
 
@@ -134,8 +138,12 @@ def main(argv: list[str] | None = None) -> None:
     import logging
 
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s %(message)s")
-    print(json.dumps(run_probe(args.results, args.task, args.variant, args.holdout, edits, args.every,
-                               threads=args.threads, configfile=args.configfile)), flush=True)
+    try:
+        out = run_probe(args.results, args.task, args.variant, args.holdout, edits, args.every,
+                        threads=args.threads, configfile=args.configfile)
+    except (FileNotFoundError, KeyError, ValueError) as err:
+        parser.exit(2, f"probe: {err.args[0] if isinstance(err, KeyError) else err}\n")
+    print(json.dumps(out), flush=True)
 
 
 if __name__ == "__main__":
