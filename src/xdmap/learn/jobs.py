@@ -77,7 +77,7 @@ def evaluate_job(task: str, variant: str, training: dict, panoptic_min_points: i
     import torch
 
     torch.set_num_threads(training["threads"])
-    inference = InferenceParams.from_config(training.get("inference"))
+    inference = InferenceParams.from_config(training["inference"])
     loaded = [artifacts.load_model(p, device, task=task, variant=variant) for p in models]
     seqs = load_sequences(inputs, reference_labels, splits, drives, poses, training["reference_variant"])
     seeds = [ident["seed"] for ident, _ in loaded]
@@ -92,7 +92,7 @@ def evaluate_job(task: str, variant: str, training: dict, panoptic_min_points: i
     if own_labels:
         own = load_sequences(inputs, own_labels, splits, drives, poses, variant)
         train_diag = training_diagnostics(task, v.motion_compensation, [m for _, m in loaded], own,
-                                          int(training.get("diagnostic_frames", 20)), inference)
+                                          training["diagnostic_frames"], inference)
     for k, seed in enumerate(seeds):
         for what, diags in (("training frames", train_diag), ("test frames", test_diag)):
             if diags:

@@ -11,8 +11,8 @@ in two ways:
 
 This criterion is Mask2Former's (Hungarian matching on class, sigmoid-BCE and dice costs; the
 weighted cross-entropy with a down-weighted no-object class; BCE and dice on the matched masks,
-normalised by the masks of the batch; the same on every decoder layer's prediction), with two
-changes:
+normalised by the masks of the batch; the same on every decoder layer's prediction; the pairwise
+costs and the dice loss are transformers' own functions), with two changes:
 - **scored pixels**: the pixels of an image that some target mask holds. Matching costs, mask
   losses and the pixel loss are taken over those pixels alone, so an ignore pixel or a pixel
   without a return changes no loss (a test perturbs their logits). The class loss does not
@@ -87,15 +87,16 @@ def image_targets(mask_labels: "torch.Tensor", class_labels: "torch.Tensor", num
 
 
 def _pairwise_bce(logits: "torch.Tensor", masks: "torch.Tensor", balanced: bool = False) -> "torch.Tensor":
-    """[Q,M] BCE(logits_q, mask_m) of logits [Q,P] and masks [M,P]: the mean over the P pixels, or
-    (balanced) the mean of the means over each mask's pixels and over the others."""
+    """[Q,M] BCE(logits_q, mask_m) of logits [Q,P] and masks [M,P]: the mean over the P pixels
+    (transformers' pair_wise_sigmoid_cross_entropy_loss), or (balanced) the mean of the means over
+    each mask's pixels and over the others."""
     import torch.nn.functional as F
+    from transformers.models.mask2former.modeling_mask2former import pair_wise_sigmoid_cross_entropy_loss
 
-    p = max(logits.shape[1], 1)
+    if not balanced:
+        return pair_wise_sigmoid_cross_entropy_loss(logits, masks)
     pos = F.binary_cross_entropy_with_logits(logits, logits.new_ones(()).expand_as(logits), reduction="none")
     neg = F.binary_cross_entropy_with_logits(logits, logits.new_zeros(()).expand_as(logits), reduction="none")
-    if not balanced:
-        return (pos @ masks.T + neg @ (1.0 - masks).T) / p
     n_pos = masks.sum(-1).clamp_min(1.0)[None, :]
     n_neg = (1.0 - masks).sum(-1).clamp_min(1.0)[None, :]
     return 0.5 * (pos @ masks.T) / n_pos + 0.5 * (neg @ (1.0 - masks).T) / n_neg
@@ -113,20 +114,13 @@ def _mask_bce(logits: "torch.Tensor", goal: "torch.Tensor", balanced: bool) -> "
     return 0.5 * pos + 0.5 * neg
 
 
-def _pairwise_dice(logits: "torch.Tensor", masks: "torch.Tensor") -> "torch.Tensor":
-    """[Q,M] dice loss 1 - (2 |p m| + 1) / (|p| + |m| + 1) of logits [Q,P] and masks [M,P]."""
-    probs = logits.sigmoid()
-    num = 2.0 * probs @ masks.T
-    den = probs.sum(-1)[:, None] + masks.sum(-1)[None, :]
-    return 1.0 - (num + 1.0) / (den + 1.0)
-
-
 def match(class_logits: "torch.Tensor", logits: "torch.Tensor", t: ImageTargets,
           w: LossWeights) -> tuple["torch.Tensor", "torch.Tensor"]:
     """Hungarian matching of one image's queries (class_logits [Q,C+1], mask logits on its scored
     pixels [Q,P]) to its targets: (query indices, target indices), min(Q, M) pairs."""
     import torch
     from scipy.optimize import linear_sum_assignment
+    from transformers.models.mask2former.modeling_mask2former import pair_wise_dice_loss
 
     with torch.no_grad():
         if len(t.classes) == 0:
@@ -134,7 +128,7 @@ def match(class_logits: "torch.Tensor", logits: "torch.Tensor", t: ImageTargets,
             return empty, empty
         cost = -w.class_weight * class_logits.softmax(-1)[:, t.classes]
         cost = (cost + w.mask_weight * _pairwise_bce(logits, t.masks, w.balanced_mask_bce)
-                + w.dice_weight * _pairwise_dice(logits, t.masks))
+                + w.dice_weight * pair_wise_dice_loss(logits, t.masks))
         cost = torch.nan_to_num(cost, nan=1e9, posinf=1e9, neginf=-1e9).cpu().double().numpy()
         q, m = linear_sum_assignment(cost)
     return torch.as_tensor(q, dtype=torch.int64), torch.as_tensor(m, dtype=torch.int64)
@@ -146,6 +140,7 @@ def layer_loss(class_logits: "torch.Tensor", mask_logits: "torch.Tensor", target
     [B,Q,h,w]) on a batch's targets: {ce, mask, dice, pixel_ce}, unweighted."""
     import torch
     import torch.nn.functional as F
+    from transformers.models.mask2former.modeling_mask2former import dice_loss
 
     b, q, _ = class_logits.shape
     no_object = class_logits.shape[-1] - 1
@@ -165,8 +160,7 @@ def layer_loss(class_logits: "torch.Tensor", mask_logits: "torch.Tensor", target
         if len(qi):
             matched, goal = logits[qi.to(flat.device)], masks[mi.to(flat.device)]
             bce = bce + _mask_bce(matched, goal, w.balanced_mask_bce).sum()
-            p = matched.sigmoid()
-            dice = dice + (1.0 - (2.0 * (p * goal).sum(-1) + 1.0) / (p.sum(-1) + goal.sum(-1) + 1.0)).sum()
+            dice = dice + dice_loss(matched, goal, 1)  # summed over the matched masks
         if w.pixel_ce_weight > 0 and len(t.index):
             scores = torch.einsum("qc,qp->cp", probs[k], logits.sigmoid())
             scores = scores / scores.sum(0, keepdim=True).clamp_min(EPS)

@@ -40,9 +40,9 @@ class InferenceParams:
     overlap_threshold: float = 0.8
 
     @staticmethod
-    def from_config(section: dict | None) -> "InferenceParams":
-        section = section or {}
-        return InferenceParams(float(section.get("score_threshold", 0.5)), float(section.get("overlap_threshold", 0.8)))
+    def from_config(section: dict) -> "InferenceParams":
+        """From the validated ``training.inference`` section (the schema fills its defaults)."""
+        return InferenceParams(float(section["score_threshold"]), float(section["overlap_threshold"]))
 
 
 def resolve_device(name: str) -> str:
@@ -61,14 +61,13 @@ def resolve_device(name: str) -> str:
 @dataclass(eq=False)
 class RangeModel:
     """Mask2Former on normalised 5-channel range images (xdmap.learn.range2d); ``weights``: its
-    loss's (xdmap.learn.mask_loss.LossWeights); ``last_loss_terms``: the terms of the last batch."""
+    loss's (xdmap.learn.mask_loss.LossWeights)."""
 
     task: str
     net: object
     norm: Normalisation
     device: str = "cpu"
     weights: object = None
-    last_loss_terms: dict | None = None
 
     @property
     def kind(self) -> str:
@@ -104,8 +103,8 @@ class RangeModel:
         inst = torch.from_numpy(np.stack([s.instance for s in batch]))
         valid = torch.from_numpy(np.stack([s.valid for s in batch]))
         masks, classes = range2d.targets(sem, inst, valid, self.kind)
-        total, self.last_loss_terms = range2d.loss(self.net, x, [m.to(self.device) for m in masks],
-                                                   [c.to(self.device) for c in classes], self.weights)
+        total, _ = range2d.loss(self.net, x, [m.to(self.device) for m in masks], [c.to(self.device) for c in classes],
+                                self.weights)
         return total
 
     def predict(self, channels: np.ndarray, valid: np.ndarray, inference: InferenceParams | None = None,

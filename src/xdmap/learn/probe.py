@@ -106,7 +106,7 @@ def run_probe(results: Path, task: str, variant: str, holdout: str, edits: list[
                               AugmentParams.from_config(config["training"]["augment"]), section["model"], seed,
                               Path(tmp) / "resume.pt", "cpu", threads, section.get("crop_columns", 0))
     cpu = time.process_time() - t0
-    inference = InferenceParams.from_config(config["training"].get("inference"))
+    inference = InferenceParams.from_config(config["training"]["inference"])
     diag = PredictionDiagnostics(inference.score_threshold)
     counts, _ = evaluate_models(task, mc, [trained.model], [held], config["labels"]["panoptic_min_points"],
                                 inference=inference, diagnostics=[diag])
