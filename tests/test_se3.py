@@ -84,3 +84,25 @@ def test_known_composition():
     T = se3.compose(se3.from_xyz_yaw(np.zeros(3), np.pi / 2), se3.make(np.eye(3), [1.0, 0.0, 0.0]))
     assert np.allclose(T[:3, 3], [0.0, 1.0, 0.0])
     assert np.isclose(se3.yaw_of(T), np.pi / 2)
+
+
+@given(transforms(), st.lists(st.floats(-1e-3, 1e-3, allow_nan=False), min_size=9, max_size=9))
+def test_orthonormalised_is_the_nearest_rotation_and_keeps_the_translation(T, noise):
+    """A rotation perturbed off SO(3) (as chained products drift) comes back to the nearest
+    rotation: rigid, within the perturbation of the original, and a rotation stays itself."""
+    drifted = T.copy()
+    drifted[:3, :3] += np.reshape(noise, (3, 3))
+    fixed = se3.orthonormalised(drifted)
+    assert se3.is_rigid(fixed, tol=1e-12) and np.array_equal(fixed[:3, 3], T[:3, 3])
+    assert np.abs(fixed[:3, :3] - T[:3, :3]).max() < 1e-2
+    # nearest in the Frobenius norm: no closer than the rotation we started from
+    assert np.linalg.norm(fixed[:3, :3] - drifted[:3, :3]) <= np.linalg.norm(T[:3, :3] - drifted[:3, :3]) + 1e-12
+    assert np.allclose(se3.orthonormalised(T), T, atol=1e-12)
+
+
+def test_orthonormalised_turns_a_reflection_into_a_rotation_and_works_on_batches():
+    mirror = np.diag([1.0, 1.0, -1.0, 1.0])
+    assert np.linalg.det(se3.orthonormalised(mirror)[:3, :3]) == pytest.approx(1.0)
+    batch = np.stack([np.eye(4), se3.from_xyz_yaw(np.array([1.0, 2.0, 3.0]), 0.5)])
+    assert se3.orthonormalised(batch).shape == (2, 4, 4)
+    assert np.allclose(se3.orthonormalised(batch), batch, atol=1e-12)

@@ -63,6 +63,18 @@ def inverse(T: np.ndarray) -> np.ndarray:
     return make(Rt, -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3]))
 
 
+def orthonormalised(T: np.ndarray) -> np.ndarray:
+    """T ([..., 4, 4]) with its rotation replaced by the nearest rotation matrix (SVD, Frobenius
+    norm) and its last row reset: chained products drift off SO(3) in the last bits, and the
+    inverse-as-transpose then feeds that drift back into every later product."""
+    T = np.asarray(T, dtype=np.float64)
+    U, _, Vt = np.linalg.svd(T[..., :3, :3])
+    flip = np.sign(np.linalg.det(U @ Vt))  # -1 where the nearest orthogonal matrix is a reflection
+    U = U.copy()
+    U[..., :, 2] *= flip[..., None]
+    return make(U @ Vt, T[..., :3, 3])
+
+
 def compose(*transforms: np.ndarray) -> np.ndarray:
     """Product T1 @ T2 @ ... with broadcasting over leading dimensions."""
     out = np.asarray(transforms[0], dtype=np.float64)
