@@ -1,7 +1,8 @@
 """Pose estimation and detection speed on one core.
 
 - LiDAR odometry frames/s at default size (32 x 1024) and paper size (128 x 1812), on scans
-  simulated along seq1 of the default city;
+  simulated along seq1 of the default city, each step predicted by the rig's simulated wheel
+  odometry (benchmarks/bench_odometry.py compares other libraries);
 - GTSAM batch optimisation (with marginals) at the paper's scale, 5,000 frames per sequence;
 - detector throughput: the simulated detector at default and paper camera size, and the
   Mask2Former architecture with a Swin-Tiny backbone (random weights: the compute does not
@@ -22,6 +23,7 @@ from xdmap.poses import graph
 from xdmap.poses.estimate import PoseParams
 from xdmap.poses.lidar_odometry import LidarOdometry
 from xdmap.poses.quality import pose_quality
+from xdmap.poses.wheel import WheelOdometry
 from xdmap.sim import sensors
 from xdmap.sim.drive import Rig
 
@@ -32,7 +34,10 @@ def odometry(default, paper, trajectory, scene, n_frames: int = 30) -> None:
         times = 5.0 + np.arange(n_frames) / rig.frame_rate_hz
         scans = [sensors.lidar_scan(scene, rig.lidar, rig.T_vehicle_lidar, trajectory, t, rig.lidar_noise,
                                     seeding.rng(0, "bench", k), 1)[0] for k, t in enumerate(times)]
-        lo = LidarOdometry(rig.T_vehicle_lidar, rig.lidar.sweep_period_s, None, PoseParams().icp)
+        # the rig's simulated wheel odometry predicts each step, as in the workflow: without a
+        # prediction the first step starts 1 m off at 10 m/s and the ICP never locks on
+        wheel = WheelOdometry(sensors.odometry(trajectory, rig.odometry, seeding.rng(0, "bench", "odometry")))
+        lo = LidarOdometry(rig.T_vehicle_lidar, rig.lidar.sweep_period_s, wheel, PoseParams().icp)
         start = time.perf_counter()
         steps = [lo.step(s.xyz, s.t, float(t)) for s, t in zip(scans, times)][1:]
         elapsed = time.perf_counter() - start

@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.conftest import REPO
+from xdmap.config import load_config
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.poses import graph
@@ -224,18 +226,89 @@ def test_point_to_plane_icp_recovers_a_known_motion():
     assert result.fitness == 1.0 and result.inlier_rmse < 0.2 and 1 < result.iterations < 30
 
 
+def _ci_target_and_source(drive):
+    """The map of scan 5 (normals fitted in it) and scan 6's voxel means, as the odometry builds them."""
+    from xdmap.poses.lidar_odometry import LocalMap, downsample
+    p = IcpParams()
+    sweep = drive.meta.lidar.sweep_period_s
+    local = LocalMap(p.voxel_m, p.local_map_scans, p.normal_radius_m, p.normal_refit_scans)
+    scan5, scan6 = drive.scan(5), drive.scan(6)
+    local.add(downsample(scan5.xyz, scan5.t, p.voxel_m, sweep)[0])
+    return local.target(), downsample(scan6.xyz, scan6.t, p.voxel_m, sweep)[0]
+
+
 def test_point_to_plane_icp_is_bitwise_repeatable(ci_drive):
     """Open3D's registration sums over threads in varying order (four calls, four results);
     odometry chains those bits into every pose, so two runs of a drive must use this ICP."""
     from xdmap.poses import icp
-    from xdmap.poses.lidar_odometry import _cloud
     drive = RawDrive.open(ci_drive)
-    p = IcpParams()
-    cloud = _cloud(drive.scan(5).xyz.astype(np.float64), p, normals=True)
-    target = icp.Target.of(np.asarray(cloud.points), np.asarray(cloud.normals))
-    source = np.asarray(_cloud(drive.scan(6).xyz.astype(np.float64), p, normals=False).points)
+    target, source = _ci_target_and_source(drive)
     results = [icp.point_to_plane(source, target, np.eye(4), 1.0, 0.2, 30).T.tobytes() for _ in range(4)]
     assert len(set(results)) == 1
+
+
+def test_the_whole_lidar_odometry_is_bitwise_repeatable(ci_drive):
+    """Two runs over the same frames give the same steps, byte for byte (downsampling, map,
+    normals, ICP and the pose chain together)."""
+    drive = RawDrive.open(ci_drive)
+    scans = [(drive.scan(int(f)), float(t)) for f, t in zip(drive.frames["frame"][:12], drive.frames["t"][:12])]
+    runs = []
+    for _ in range(2):
+        odometry = LidarOdometry(drive.meta.T_vehicle_lidar, drive.meta.lidar.sweep_period_s,
+                                 WheelOdometry(drive.odometry), IcpParams())
+        runs.append([odometry.step(s.xyz, s.t, t) for s, t in scans])
+    first, second = ([s.T.tobytes() + np.float64(s.fitness).tobytes() for s in run[1:]] for run in runs)
+    assert first == second
+    assert all(se3.is_rigid(s.T, tol=1e-12) for s in runs[0][1:])
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.tuples(*[st.floats(-3000.0, 3000.0)] * 3), st.floats(-np.pi, np.pi))
+def test_icp_does_not_depend_on_where_the_target_frame_is(offset, yaw):
+    """The same registration expressed km from the target frame's origin gives the same motion:
+    the updates rotate about the moved source's centroid, not that origin."""
+    from xdmap.poses import icp
+    rng = np.random.default_rng(3)
+    points, normals = _planes_scene(rng, 1500)
+    truth = se3.from_xyz_yaw(np.array([0.3, -0.2, 0.04]), 0.02)
+    source = se3.apply(se3.inverse(truth), points[rng.permutation(len(points))[:2000]])
+    near = icp.point_to_plane(source, icp.Target.of(points, normals), np.eye(4), 1.0, 0.2, 30)
+    far_frame = se3.from_xyz_yaw(np.array(offset), yaw)  # T_far_near
+    R = far_frame[:3, :3]
+    far_target = icp.Target.of(se3.apply(far_frame, points), normals @ R.T)
+    far = icp.point_to_plane(source, far_target, far_frame, 1.0, 0.2, 30)
+    dt, dr = se3.relative_error(se3.inverse(far_frame) @ far.T, near.T)
+    assert dt < 1e-6 and dr < 1e-8
+    dt, dr = se3.relative_error(se3.inverse(far_frame) @ far.T, truth)
+    assert dt < 1e-5 and dr < 1e-7
+
+
+def test_the_small_update_stop_reaches_the_strict_answer():
+    """Stopping once an update moves < 0.1 mm and turns < 0.001 deg lands within a fraction of
+    that of the answer that iterating to the end gives, in fewer iterations."""
+    from xdmap.poses import icp
+    rng = np.random.default_rng(5)
+    points, normals = _planes_scene(rng)
+    points = points + rng.normal(0.0, 0.02, points.shape)  # noisy: the fit never becomes exact
+    target = icp.Target.of(points, normals)
+    truth = se3.from_xyz_yaw(np.array([0.5, -0.3, 0.05]), 0.04)
+    source = se3.apply(se3.inverse(truth), points[rng.permutation(len(points))[:4000]])
+    quick = icp.point_to_plane(source, target, np.eye(4), 1.0, 0.2, 50)
+    strict = icp.point_to_plane(source, target, np.eye(4), 1.0, 0.2, 50, converged_m=0.0, converged_deg=0.0)
+    assert strict.iterations == 50 and quick.iterations < 10
+    dt, dr = se3.relative_error(quick.T, strict.T)
+    assert dt < 1e-4 and np.degrees(dr) < 1e-3
+
+
+def test_without_wheels_the_prediction_keeps_the_last_velocity():
+    """A frame after a 0.1 s step that comes 0.15 s later is predicted to move 1.5 times as far
+    (and turn 1.5 times as much), not by the last step."""
+    odometry = LidarOdometry(np.eye(4), 0.1, None, IcpParams())
+    odometry.prev_t, odometry.prev_dt = 1.0, 0.1
+    odometry.prev_step = se3.from_xyz_yaw(np.array([1.0, 0.2, 0.0]), 0.02)
+    predicted, source = odometry._predict(1.15, 0.15)
+    assert source == "constant_velocity"
+    assert np.allclose(predicted, se3.from_xyz_yaw(np.array([1.5, 0.3, 0.0]), 0.03), atol=1e-12)
 
 
 @given(st.integers(0, 400), st.integers(1, 30))
@@ -248,14 +321,17 @@ def test_chunks_measure_every_step_exactly_once(n_frames, chunks):
 
 
 def test_chunked_odometry_joins_to_poses_as_accurate_as_unchunked(ci_drive):
-    """Three chunks of the ci drive, each warmed up on the 10 frames before it: ATE and RPE within
-    10 % of one chunk's (the scatter-gather goal); a chunk left out is an error naming the gap."""
+    """Three chunks of the ci drive, each warmed up on the 20 frames before it (the default
+    poses.chunk_overlap_frames): ATE and RPE within 10 % of one chunk's (the scatter-gather goal);
+    a chunk left out is an error naming the gap."""
     from xdmap.parallel import parse_scatter_item as parse_chunk
     from xdmap.poses.estimate import fuse_poses, join_chunks, odometry_chunk
     drive = RawDrive.open(ci_drive)
     _, T_true = RawDrive.poses_matrix(drive.truth_poses())
     whole = estimate_poses(drive)
-    parts = {f"{c + 1}-of-3": odometry_chunk(drive, PoseParams(), c, 3, overlap_frames=10) for c in range(3)}
+    overlap = load_config(REPO / "config" / "config.yaml")["poses"]["chunk_overlap_frames"]
+    assert overlap == 20
+    parts = {f"{c + 1}-of-3": odometry_chunk(drive, PoseParams(), c, 3, overlap_frames=overlap) for c in range(3)}
     assert sum(len(p) for p in parts.values()) == len(drive.frames) - 1
     chunked = fuse_poses(drive, join_chunks(drive, parts))
     q_whole = pose_quality(RawDrive.poses_matrix(whole)[1], T_true)
@@ -270,3 +346,14 @@ def test_chunked_odometry_joins_to_poses_as_accurate_as_unchunked(ci_drive):
     assert parse_chunk("2-of-3") == (1, 3)
     with pytest.raises(ValueError, match="expected 1 <= i <= n"):
         parse_chunk("4-of-3")
+
+
+def test_a_chunk_longer_than_the_local_maps_packing_range_is_refused(ci_drive):
+    """The odometry frame starts at a chunk's first frame; with 1e-4 m voxels the keys reach
+    +-105 m, less than the ci drive's 66 m plus the LiDAR's 80 m range."""
+    from xdmap.poses.estimate import odometry_chunk
+    drive = RawDrive.open(ci_drive)
+    tiny = PoseParams(IcpParams(voxel_m=1e-4))
+    with pytest.raises(ValueError, match=r"ci_a: an odometry chunk of 6\d m .* voxel packing range of \+-105 m "
+                                         r"\(poses.icp.voxel_m = 0.0001\); raise poses.chunks"):
+        odometry_chunk(drive, tiny, 0, 1)

@@ -1,8 +1,8 @@
 """Estimate T_world_vehicle for every frame of a drive; never reads the truth.
 
     wheel    = chain the wheel/IMU increments                  (prediction, fallback)
-    steps    = LiDAR odometry between consecutive deskewed scans (xdmap.poses.icp), in
-               chunks of the drive that run as parallel jobs   (odometry_chunk)
+    steps    = LiDAR odometry of each deskewed scan against a local map (xdmap.poses.
+               lidar_odometry), in chunks of the drive that run as parallel jobs (odometry_chunk)
     fused    = GTSAM batch fusion of the joined steps with GNSS (Levenberg-Marquardt)
     table    = poses + marginal standard deviations + how each step was measured
 """
@@ -18,7 +18,7 @@ import pandas as pd
 
 from xdmap import artifacts
 from xdmap.drive import RawDrive
-from xdmap.geometry import se3
+from xdmap.geometry import clouds, se3
 from xdmap.poses import graph
 from xdmap.poses.lidar_odometry import LIDAR, WHEEL, IcpParams, LidarOdometry, Step
 from xdmap.poses.wheel import WheelOdometry
@@ -64,19 +64,38 @@ def chunk_steps(n_frames: int, chunk: int, chunks: int) -> range:
     return range(chunk * n // chunks, (chunk + 1) * n // chunks)
 
 
+def check_chunk_extent(drive: RawDrive, t0: float, t1: float, params: IcpParams) -> None:
+    """Refuse a chunk (frames from t0 to t1, s) that may leave its local map's voxel packing
+    range: the odometry frame starts at the chunk's first frame, and the wheel odometry's path
+    length (with 10 % for its scale error) plus the LiDAR's range bounds how far from it a map
+    point can lie."""
+    inc = drive.odometry
+    within = (inc["t0"].to_numpy() >= t0 - 1e-9) & (inc["t1"].to_numpy() <= t1 + 1e-9)
+    path = float(np.linalg.norm(inc.loc[within, ["dx", "dy", "dz"]].to_numpy(np.float64), axis=1).sum())
+    reach = 1.1 * path + drive.meta.lidar.max_range_m
+    limit = clouds.key_range_m(params.voxel_m)  # the LocalMap's keys
+    if reach > limit:
+        raise ValueError(f"{drive.meta.sequence}: an odometry chunk of {path:.0f} m (t = {t0:.1f}-{t1:.1f} s) plus "
+                         f"10 % and the LiDAR's {drive.meta.lidar.max_range_m:.0f} m range exceeds its local map's voxel "
+                         f"packing range of +-{limit:.0f} m (poses.icp.voxel_m = {params.voxel_m}); raise poses.chunks")
+
+
 def odometry_chunk(drive: RawDrive, params: PoseParams = PoseParams(), chunk: int = 0, chunks: int = 1,
-                   overlap_frames: int = 10) -> pd.DataFrame:
+                   overlap_frames: int = 20) -> pd.DataFrame:
     """The LiDAR odometry steps of one chunk of a drive (artifacts.ODOMETRY_STEPS rows). The
     chunk starts ``overlap_frames`` frames before its first step, so that its local map holds
     the scans an unchunked run would hold; those warm-up steps are not kept. One chunk of one
-    is the whole drive."""
+    is the whole drive. A chunk longer than its local map's voxel packing range is refused
+    (ValueError naming poses.chunks)."""
     frames = drive.frames["frame"].to_numpy(np.int64)
     t = drive.frames["t"].to_numpy(np.float64)
     steps = chunk_steps(len(frames), chunk, chunks)
+    first = max(0, steps.start - overlap_frames)
+    if len(steps):
+        check_chunk_extent(drive, float(t[first]), float(t[steps.stop]), params.icp)
     wheel = WheelOdometry(drive.odometry, file=str(drive.path / "odometry.parquet"))
     odometry = LidarOdometry(drive.meta.T_vehicle_lidar, drive.meta.lidar.sweep_period_s, wheel, params.icp)
     rows = []
-    first = max(0, steps.start - overlap_frames)
     start = time.perf_counter()
     for row in range(first, steps.stop + 1) if len(steps) else ():
         scan = drive.scan(int(frames[row]))
@@ -84,9 +103,10 @@ def odometry_chunk(drive: RawDrive, params: PoseParams = PoseParams(), chunk: in
         if step is not None and row - 1 >= steps.start:
             rows.append(_step_row(frames[row - 1], frames[row], step))
     elapsed = time.perf_counter() - start
-    log.info("%s: odometry chunk %d of %d, steps %d-%d after %d warm-up frames, in %.1f s (%.1f frames/s); "
-             "steps by source: %s", drive.meta.sequence, chunk + 1, chunks, steps.start, steps.stop,
-             steps.start - first, elapsed, (steps.stop + 1 - first) / max(elapsed, 1e-9), odometry.counts)
+    log.info("%s: odometry chunk %d of %d, steps %d-%d after %d warm-up frames, in %.1f s (%.1f frames/s, "
+             "%d ICP iterations); steps by source: %s", drive.meta.sequence, chunk + 1, chunks, steps.start, steps.stop,
+             steps.start - first, elapsed, (steps.stop + 1 - first) / max(elapsed, 1e-9), odometry.icp_iterations,
+             odometry.counts)
     return artifacts.ODOMETRY_STEPS.conform(pd.DataFrame(rows, columns=artifacts.ODOMETRY_STEPS.names))
 
 

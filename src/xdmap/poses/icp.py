@@ -11,8 +11,11 @@ byte for byte, run after run.
 Each iteration linearises the point-to-plane residual r = (R p + t - q) . n about the current
 transformation, weights it with Tukey's biweight (k = ``robust_kernel_m``), solves the 6x6
 normal equations for a small rotation vector and translation, and left-multiplies the update.
-It stops, like Open3D's criterion, when fitness and inlier RMSE both change by less than
-``relative_fitness`` and ``relative_rmse``, or after ``max_iterations``.
+The update rotates about the centroid of the moved source points (the sensor's surroundings),
+not the target frame's origin: km from that origin the rotation and translation columns of
+the system would be nearly parallel, and the solve loses digits in proportion to the distance.
+It stops when an update moves less than ``converged_m`` and turns less than ``converged_deg``,
+or after ``max_iterations``.
 """
 
 from __future__ import annotations
@@ -28,46 +31,44 @@ from xdmap.geometry import se3
 
 @dataclass(frozen=True)
 class Target:
-    """The registration target: points [M,3], unit normals [M,3] and their k-d tree."""
+    """The registration target: points [M,3] float64 m, unit normals [M,3] (zero where a point
+    has none: it then constrains nothing) and their k-d tree."""
 
     points: np.ndarray
     normals: np.ndarray
     tree: cKDTree
 
     @staticmethod
-    def of(points: np.ndarray, normals: np.ndarray) -> "Target":
+    def of(points: np.ndarray, normals: np.ndarray, tree: cKDTree | None = None) -> "Target":
         points = np.ascontiguousarray(points, dtype=np.float64)
-        return Target(points, np.ascontiguousarray(normals, dtype=np.float64), cKDTree(points))
+        tree = cKDTree(points) if tree is None else tree
+        return Target(points, np.ascontiguousarray(normals, dtype=np.float64), tree)
 
 
 @dataclass(frozen=True)
 class Result:
     T: np.ndarray  # [4,4] maps source points onto the target
     fitness: float  # share of source points with a correspondence within max_correspondence_m
-    inlier_rmse: float  # RMS point-to-point distance of those correspondences
+    inlier_rmse: float  # RMS point-to-point distance of those correspondences (m)
     iterations: int
 
 
-def _match(target: Target, points: np.ndarray, max_distance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest target index of each point and whether it lies within max_distance."""
+def _score(target: Target, points: np.ndarray, max_distance: float):
+    """Nearest target index of each point, whether it lies within max_distance, fitness, RMSE."""
     distance, index = target.tree.query(points, k=1, distance_upper_bound=max_distance)
     valid = np.isfinite(distance)
-    return index, valid
-
-
-def _score(target: Target, points: np.ndarray, max_distance: float):
-    index, valid = _match(target, points, max_distance)
-    n = len(points)
     if not valid.any():
         return index, valid, 0.0, 0.0
-    d = points[valid] - target.points[index[valid]]
-    return index, valid, float(valid.sum() / n), float(np.sqrt(np.einsum("ij,ij->", d, d) / valid.sum()))
+    d = distance[valid]
+    return index, valid, float(valid.sum() / len(points)), float(np.sqrt(np.dot(d, d) / valid.sum()))
 
 
-def _update(target: Target, points: np.ndarray, index: np.ndarray, valid: np.ndarray, kernel_m: float) -> np.ndarray:
-    """The rigid update [4,4] of one Gauss-Newton step, identity when the system is singular."""
-    p = points[valid]
-    q = target.points[index[valid]]
+def _update(target: Target, points: np.ndarray, index: np.ndarray, valid: np.ndarray, kernel_m: float,
+            center: np.ndarray) -> np.ndarray:
+    """The rigid update [4,4] of one Gauss-Newton step, a rotation about ``center`` [3] and a
+    translation; the identity when the system is singular."""
+    p = points[valid] - center
+    q = target.points[index[valid]] - center
     n = target.normals[index[valid]]
     r = np.einsum("ij,ij->i", p - q, n)
     w = np.where(np.abs(r) <= kernel_m, (1.0 - (r / kernel_m) ** 2) ** 2, 0.0)
@@ -81,14 +82,16 @@ def _update(target: Target, points: np.ndarray, index: np.ndarray, valid: np.nda
         return np.eye(4)
     if not np.all(np.isfinite(x)):
         return np.eye(4)
-    return se3.make(Rotation.from_rotvec(x[:3]).as_matrix(), x[3:])
+    R = Rotation.from_rotvec(x[:3]).as_matrix()
+    return se3.make(R, center + x[3:] - R @ center)  # p -> R (p - c) + c + t
 
 
 def point_to_plane(source: np.ndarray, target: Target, init: np.ndarray, max_correspondence_m: float,
-                   robust_kernel_m: float, max_iterations: int, relative_fitness: float = 1e-7,
-                   relative_rmse: float = 1e-7) -> Result:
-    """Register source points [N,3] onto the target, starting from init [4,4]."""
+                   robust_kernel_m: float, max_iterations: int, converged_m: float = 1e-4,
+                   converged_deg: float = 1e-3) -> Result:
+    """Register source points [N,3] (m) onto the target, starting from init [4,4]."""
     source = np.ascontiguousarray(source, dtype=np.float64)
+    centroid = source.mean(axis=0) if len(source) else np.zeros(3)
     T = np.asarray(init, dtype=np.float64).copy()
     points = se3.apply(T, source)
     index, valid, fitness, rmse = _score(target, points, max_correspondence_m)
@@ -96,11 +99,13 @@ def point_to_plane(source: np.ndarray, target: Target, init: np.ndarray, max_cor
     for iterations in range(1, max_iterations + 1):
         if not valid.any():
             break
-        update = _update(target, points, index, valid, robust_kernel_m)
-        T = update @ T
+        center = se3.apply(T, centroid)
+        update = _update(target, points, index, valid, robust_kernel_m, center)
+        T = se3.orthonormalised(update @ T)
         points = se3.apply(T, source)
-        previous = fitness, rmse
         index, valid, fitness, rmse = _score(target, points, max_correspondence_m)
-        if abs(previous[0] - fitness) < relative_fitness and abs(previous[1] - rmse) < relative_rmse:
+        moved = np.linalg.norm(se3.apply(update, center) - center)  # the update's translation at the centroid
+        turned = np.degrees(Rotation.from_matrix(update[:3, :3]).magnitude())
+        if moved < converged_m and turned < converged_deg:
             break
     return Result(T, fitness, rmse, iterations)

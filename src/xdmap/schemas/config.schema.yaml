@@ -310,18 +310,21 @@ $defs:
         type: integer
         minimum: 0
         maximum: 1000
-        default: 10
-        description: "Frames a chunk registers before its first step, to fill its local map as an unchunked run would (poses.icp.local_map_scans); their steps are not kept."
+        default: 20
+        description: "Frames a chunk registers before its first step, to fill its local map as an unchunked run would (poses.icp.local_map_scans); their steps are not kept. With 10, the ci drive ci_a's 3-chunk rotation RPE was 16% worse than one chunk's."
       icp:
         type: object
         additionalProperties: false
         default: {}
-        description: LiDAR odometry, point-to-plane ICP (xdmap.poses.icp; Open3D downsamples and estimates normals) against a local map of recent deskewed scans.
+        description: "LiDAR odometry (xdmap.poses.lidar_odometry): each scan's voxel means (points and firing times, 1/32-sweep time bins), deskewed, registered by a point-to-plane ICP (xdmap.poses.icp) into a local map of recent scans' voxel sums in the odometry frame."
         properties:
-          voxel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.25, description: Voxel size of the downsampled scans (m).}
+          voxel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.25, description: "Voxel size of the scans' means and of the local map (m); the map's int64 voxel keys reach +-2^20 voxels (262 km at 0.25 m) from a chunk's first frame."}
           max_correspondence_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.0, description: Largest point-to-map distance of a correspondence (m).}
-          normal_radius_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.2, description: Radius of the normal estimation in the local map (m).}
-          max_iterations: {type: integer, minimum: 1, maximum: 1000, default: 30, description: ICP iterations per registration.}
+          normal_radius_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.2, description: "A map voxel's normal is fitted to its 20 nearest voxel means within this radius (m); zero (no constraint) with fewer than 3."}
+          normal_refit_scans: {type: integer, minimum: 1, maximum: 100, default: 5, description: "A map voxel's normal is fitted when the voxel appears and refitted every this many scans, so that a frame fits the new voxels and a share of the old, not the whole map."}
+          max_iterations: {type: integer, minimum: 1, maximum: 1000, default: 30, description: ICP iterations per registration at most.}
+          converged_m: {type: number, minimum: 0, maximum: 1, default: 0.0001, description: "ICP stops once an update moves the scan's centroid less than this (m) and turns it less than converged_deg."}
+          converged_deg: {type: number, minimum: 0, maximum: 1, default: 0.001, description: "ICP stops once an update turns the scan less than this (deg) and moves it less than converged_m."}
           robust_kernel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.2, description: Scale of the Tukey loss (m).}
           deskew_iterations: {type: integer, minimum: 1, maximum: 10, default: 2, description: Deskew-and-register rounds per scan, each with the refined motion.}
           local_map_scans: {type: integer, minimum: 1, maximum: 100, default: 10, description: Recent scans in the local map.}
