@@ -3,9 +3,10 @@
 import sys
 
 from benchmarks import (bench_browser, bench_ceiling, bench_cylinder3d, bench_labels, bench_mapping,
-                        bench_mask2former, bench_poses, bench_simulate)
+                        bench_mask2former, bench_odometry, bench_poses, bench_simulate)
 
-BENCHMARKS = {"simulate": bench_simulate.main, "poses": bench_poses.main, "mapping": bench_mapping.main, "labels": bench_labels.main,
+BENCHMARKS = {"simulate": bench_simulate.main, "poses": bench_poses.main, "odometry": bench_odometry.main,
+              "mapping": bench_mapping.main, "labels": bench_labels.main,
               "mask2former": bench_mask2former.main, "cylinder3d": bench_cylinder3d.main, "browser": bench_browser.main,
               "ceiling": bench_ceiling.main}
 
