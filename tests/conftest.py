@@ -1,7 +1,9 @@
-"""Shared fixtures: small hand-made scenes with known answers."""
+"""Shared fixtures: small hand-made scenes with known answers, and the ci workflow run once per
+session (started in the background when a collected test needs it)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +15,39 @@ from xdmap.config import load_config
 from xdmap.sim.city import OBJECT_COLUMNS, City, CityParams
 from xdmap.sim.trajectory import Trajectory
 
-REPO = Path(__file__).resolve().parents[1]
+from tests.workflow_support import FACTOR, MEASURED_CI_RUN_S, REPO, BackgroundRun, FinishedRun
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _ci_run_in_background(request, tmp_path_factory):
+    """Start the ci workflow at the session's first test when any collected test reads it
+    (fixture ``ci_run``), so that it runs beside the unit tests; stop it at the end if no
+    test waited for it."""
+    if not any("ci_run" in item.fixturenames for item in request.session.items):
+        yield None
+        return
+    run = BackgroundRun(tmp_path_factory.mktemp("ci_run"))
+    request.config.stash[CI_RUN] = run
+    yield run
+    run.stop()
+
+
+CI_RUN = pytest.StashKey[BackgroundRun]()
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    """The ci run's wall time, which scales the integration tests' timeouts (tests/workflow_support.py)."""
+    run = config.stash.get(CI_RUN, None)
+    if run is not None and run.finished is not None:
+        terminalreporter.write_line(f"ci run: {run.finished.seconds:.0f} s wall on {os.cpu_count()} cores, beside the "
+                                    f"unit tests (timeouts: {FACTOR:g} x; MEASURED_CI_RUN_S {MEASURED_CI_RUN_S:.0f} s)")
+
+
+@pytest.fixture(scope="session")
+def ci_run(_ci_run_in_background) -> FinishedRun:
+    """The ci workflow (config/ci.yaml) run to its end in a temporary folder, once per session:
+    its folder and wall time. Tests read it and never change it (copy it to change it)."""
+    return _ci_run_in_background.wait()
 
 
 @pytest.fixture(scope="session")

@@ -6,15 +6,13 @@ two tiny resolutions, checked by value."""
 from __future__ import annotations
 
 import copy
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from tests.conftest import REPO
+from tests.workflow_support import planned_jobs, snakemake, timeout_after
 from xdmap import artifacts, labels
 from xdmap import workflow as targets
 from xdmap.artifacts import CONFUSIONS, LabelQuality
@@ -27,7 +25,6 @@ from xdmap.studies.resolution import TIMED_STEPS, TIMING, Lidar, ResolutionStudy
 from xdmap.studies.resolution_table import (QUALITY, default_training, study_figure, study_tables, summarise)
 from xdmap.workflow import TASKS
 
-SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 CLASSES = [labels.class_name(c) for c in labels.OBJECT_CLASSES]
 
 
@@ -241,17 +238,6 @@ def test_the_figure_has_one_line_per_resolution_in_every_panel():
 
 # ------------------------------------------------------------------------------ the workflow
 
-def _snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
-    cmd = [str(SNAKEMAKE), "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(REPO / "config" / "ci.yaml"), "--cores", "2", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
-
-
-def _planned(output: str) -> dict[str, int]:
-    table = output.split("Job stats:", 1)[1].split("\n\n", 1)[0]
-    return {rule: int(n) for rule, n in (line.split() for line in table.strip().splitlines()[2:]) if rule != "total"}
-
-
 STUDY_JOBS = {"resolution_drive": 1, "resolution_map": 1, "resolution_map_quality": 1, "resolution_labels": 1,
               "resolution_label_quality": 1, "resolution_label_breakdown": 1, "resolution_training_cost": len(TASKS),
               "resolution_summary": 1}
@@ -259,7 +245,7 @@ STUDY_JOBS = {"resolution_drive": 1, "resolution_map": 1, "resolution_map_qualit
 
 @pytest.mark.integration
 def test_a_dry_run_plans_the_study_per_resolution_and_the_main_steps_it_reads(tmp_path, ci_config):
-    result = _snakemake(tmp_path, "--dry-run", "resolution_study")
+    result = snakemake(tmp_path, "--dry-run", "resolution_study")
     assert result.returncode == 0, result.stderr[-3000:]
     n = len(ci_config["studies"]["resolution"]["lidars"])
     # the study's sequence only: its city, its main drive (the detector's camera) and its check,
@@ -269,15 +255,22 @@ def test_a_dry_run_plans_the_study_per_resolution_and_the_main_steps_it_reads(tm
             "odometry": ci_config["poses"]["chunks"], "estimate_poses": 1, "split": 1}
     expected = {**main, **{rule: k * n for rule, k in STUDY_JOBS.items()}, "resolution_table": 1,
                 "resolution_study": 1}
-    assert _planned(result.stdout + result.stderr) == expected
+    assert planned_jobs(result.stdout + result.stderr) == expected
     assert "seq=ci_b" not in result.stdout + result.stderr
 
 
 @pytest.fixture(scope="module")
-def study_run(tmp_path_factory):
-    workdir = tmp_path_factory.mktemp("resolution_study")
-    result = _snakemake(workdir, "resolution_study")
+def study_run(ci_run, tmp_path_factory):
+    """snakemake resolution_study on a copy of the session's ci run: the study's own jobs only."""
+    import shutil
+
+    workdir = tmp_path_factory.mktemp("resolution_study") / "work"
+    shutil.copytree(ci_run.path, workdir, symlinks=True)
+    result = snakemake(workdir, "resolution_study", timeout=timeout_after(ci_run.seconds),
+                       basis=f"the session's ci run, {ci_run.seconds:.0f} s")
     assert result.returncode == 0, result.stderr[-4000:]
+    planned = planned_jobs(result.stdout + result.stderr)
+    assert set(planned) == set(STUDY_JOBS) | {"resolution_table", "resolution_study"}, planned  # nothing of the main run
     return workdir
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import re
 import shlex
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ import pytest
 import yaml
 
 from tests.conftest import REPO
+from tests.workflow_support import FACTOR, SNAKEMAKE, command, planned_jobs, snakemake, timeout_after
 from xdmap import artifacts, figures, io, labels
 from xdmap import workflow as targets
 from xdmap.config import load_config, validate_config
@@ -26,22 +26,8 @@ from xdmap.sim.trajectory import drive
 from xdmap.split import frames_used
 from xdmap.variants import Variant
 
-SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 CI = load_config(REPO / "config" / "ci.yaml")
 pytestmark = pytest.mark.integration
-
-
-def _snakemake(workdir: Path, *args: str, config: Path = REPO / "config" / "ci.yaml") -> subprocess.CompletedProcess:
-    cmd = [str(SNAKEMAKE), "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(config), "--cores", "2", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
-
-
-def planned_jobs(output: str) -> dict[str, int]:
-    """Jobs per rule from the 'Job stats' table of a Snakemake (dry) run."""
-    table = output.split("Job stats:", 1)[1].split("\n\n", 1)[0]
-    rows = [line.split() for line in table.strip().splitlines()[2:]]
-    return {rule: int(n) for rule, n in rows if rule != "total"}
 
 
 PER_SEQUENCE = ("simulate_drive", "check_drive", "detect", "estimate_poses", "pose_quality", "split", "map_quality",
@@ -80,11 +66,9 @@ def expected_jobs(config: dict, sequences: int | None = None, cities: int | None
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    workdir = tmp_path_factory.mktemp("ci_run")
-    result = _snakemake(workdir)
-    assert result.returncode == 0, result.stderr[-4000:]
-    return workdir
+def run(ci_run):
+    """The session's ci run (tests/conftest.py): read it, never change it."""
+    return ci_run.path
 
 
 def test_outputs_are_exactly_the_expected_ones(run):
@@ -363,7 +347,7 @@ def test_label_figures_show_the_labels_in_their_class_colours(run):
 
 
 def test_rerun_has_nothing_to_do(run):
-    result = _snakemake(run, "--dry-run")
+    result = snakemake(run, "--dry-run")
     assert result.returncode == 0
     assert "Nothing to be done" in result.stdout + result.stderr
 
@@ -377,7 +361,7 @@ def test_a_config_with_every_key_reordered_reruns_nothing(run, tmp_path):
     path = tmp_path / "reversed.yaml"
     path.write_text(yaml.safe_dump(reverse(yaml.safe_load((REPO / "config" / "ci.yaml").read_text())), sort_keys=False))
     assert path.read_text().split("\n", 1)[0] == "studies:"  # the last key of ci.yaml comes first
-    result = _snakemake(run, "--dry-run", config=path)
+    result = snakemake(run, "--dry-run", config=path)
     assert result.returncode == 0 and "Nothing to be done" in result.stdout + result.stderr, result.stdout[-2000:]
 
 
@@ -389,43 +373,64 @@ def _result_hashes(workdir: Path) -> dict[str, str]:
             if p.is_file() and p.relative_to(root).parts[0] not in ("logs", "benchmarks")}
 
 
+# The kill-and-resume test redoes three outputs of a copy of the ci run, one of each kind of job
+# that writes in steps: ci_b's drive (two simulated parts, then the drive), one label set of ci_b,
+# and one model, which reads those labels. The run is limited to them (their rules and targets),
+# so that their readers, which the copy holds, stay as they are.
+KILLED_VARIANT = "xdmap_r50_f10_mc"
+REDONE = {"simulate_frames": "drives/ci_b", "render_labels": f"labels/{KILLED_VARIANT}/ci_b/labels.npz",
+          "train": f"models/semantic2d/{KILLED_VARIANT}/seed0"}
 KILL_POINTS = {  # what shows that the run is at each point: a drive's part being written, labels, a model's resume state
-    "simulate_frames": lambda r: any((r / "simulation").glob("*/.*-of-*.tmp")),
-    "render_labels": lambda r: any((r / "labels").glob("*/*/labels.npz")),
-    "train": lambda r: any((r / "models").glob("*/*/seed*/resume.pt")),
+    "simulate_frames": lambda r: any((r / "simulation/ci_b").glob(".*-of-*.tmp")),
+    "render_labels": lambda r: (r / f"logs/render_labels/{KILLED_VARIANT}/ci_b.log").is_file(),
+    "train": lambda r: (r / REDONE["train"] / "resume.pt").is_file(),
 }
 
 
-def test_killed_three_times_then_resumed_equals_a_clean_run_byte_for_byte(run, tmp_path):
-    """kill -9 of the whole run (Snakemake and its jobs) while a drive is written, while labels
-    are rendered and while a model trains; each time --unlock and resume with --rerun-incomplete.
-    The outputs equal the clean run's byte for byte (so two runs of the config agree), and
-    nothing temporary is left. Then the pose rule runs again and gives the same bytes."""
+def test_killed_three_times_then_resumed_equals_a_clean_run_byte_for_byte(ci_run, tmp_path):
+    """On a copy of the ci run without ci_b's drive, one of its label sets and one model: kill -9
+    of the whole run (Snakemake and its jobs) while a part of the drive is written, while the
+    labels are rendered and while the model trains; each time --unlock and resume with
+    --rerun-incomplete. Every output then equals the clean run's byte for byte (the three redone
+    in new processes), and nothing temporary is left. Then the pose rule runs again and gives
+    the same bytes."""
     import os
+    import shutil
     import signal
     import time
 
     work = tmp_path / "work"
-    base = [str(SNAKEMAKE), "--snakefile", str(REPO / "Snakefile"), "--directory", str(work),
-            "--configfile", str(REPO / "config" / "ci.yaml"), "--cores", "2"]
+    shutil.copytree(ci_run.path, work, symlinks=True)
+    for name in REDONE.values():
+        path = work / "results" / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    shutil.rmtree(work / "results/logs")  # a job's log shows that it started (KILL_POINTS)
+    limit = timeout_after(ci_run.seconds)
+    basis = f"the session's ci run, {ci_run.seconds:.0f} s"
+    resume = ["--rerun-incomplete", "--allowed-rules", *REDONE, "simulate_drive", "--",
+              f"results/{REDONE['simulate_frames']}", f"results/{REDONE['render_labels']}",
+              f"results/{REDONE['train']}/model.pt"]
     for point, reached in KILL_POINTS.items():
-        job = subprocess.Popen([*base, "--rerun-incomplete"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        job = subprocess.Popen(command(work, *resume), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
-        deadline = time.monotonic() + 900
-        while not ((work / "results").is_dir() and reached(work / "results")):
-            assert job.poll() is None and time.monotonic() < deadline, f"the run ended before {point}"
+        deadline = time.monotonic() + limit
+        while not reached(work / "results"):
+            assert job.poll() is None, f"the run ended before {point}"
+            assert time.monotonic() < deadline, f"the run did not reach {point} in {limit:.0f} s ({basis} x {FACTOR:g})"
             time.sleep(0.05)
         os.killpg(job.pid, signal.SIGKILL)
         job.wait(timeout=60)
-        assert subprocess.run([*base, "--unlock"], capture_output=True).returncode == 0
-    final = subprocess.run([*base, "--rerun-incomplete"], capture_output=True, text=True, timeout=1800)
+        assert subprocess.run(command(work, "--unlock"), capture_output=True).returncode == 0
+    final = snakemake(work, *resume, timeout=limit, basis=basis)
     assert final.returncode == 0, final.stderr[-4000:]
+    assert {m.group(1) for m in re.finditer(r"(?:local)?rule (\w+):", final.stdout + final.stderr)} <= set(REDONE) | {
+        "simulate_drive"}
     assert not list((work / "results").rglob("*.tmp*")) and not list((work / "results").rglob("resume.pt"))
-    clean, resumed = _result_hashes(run), _result_hashes(work)
+    clean, resumed = _result_hashes(ci_run.path), _result_hashes(work)
     assert sorted(resumed) == sorted(clean)
     assert [name for name in clean if clean[name] != resumed[name]] == []
-    again = subprocess.run([*base, "--forcerun", "estimate_poses", "--allowed-rules", "estimate_poses", "--",
-                            "results/ci_a/poses.parquet", "results/ci_b/poses.parquet"], capture_output=True, text=True)
+    again = snakemake(work, "--forcerun", "estimate_poses", "--allowed-rules", "estimate_poses", "--",
+                      "results/ci_a/poses.parquet", "results/ci_b/poses.parquet", timeout=limit, basis=basis)
     assert again.returncode == 0 and "estimate_poses" in again.stdout + again.stderr, again.stderr[-3000:]
     assert {k: v for k, v in _result_hashes(work).items() if k.endswith("poses.parquet")} == {
         k: v for k, v in clean.items() if k.endswith("poses.parquet")}
@@ -444,7 +449,7 @@ def _edit_ci_b(run, tmp_path, scope: str):
     edited["mapping"]["scope"] = scope
     path = tmp_path / "edited.yaml"
     path.write_text(yaml.safe_dump(edited, sort_keys=True))  # every key reordered too: that reruns nothing
-    result = _snakemake(run, "--dry-run", config=path)
+    result = snakemake(run, "--dry-run", config=path)
     assert result.returncode == 0, result.stderr[-3000:]
     jobs = re.split(r"\n(?=(?:local)?rule \w+:)", result.stdout + result.stderr)
     of_a = {re.match(r"(?:local)?rule (\w+):", job).group(1) for job in jobs if "seq=ci_a" in job}
@@ -499,10 +504,10 @@ def test_a_drive_that_fails_its_check_gets_no_detections_or_poses(tmp_path):
     """check_drive gates its drive: a drive whose drive.yaml names another sequence than the
     config's fails the check, and neither detect nor estimate_poses runs on it."""
     work = tmp_path / "work"
-    assert _snakemake(work, "results/drives/ci_a").returncode == 0
+    assert snakemake(work, "results/drives/ci_a").returncode == 0
     meta = work / "results" / "drives" / "ci_a" / "drive.yaml"
     meta.write_text(meta.read_text().replace("sequence: ci_a", "sequence: renamed"))
-    result = _snakemake(work, "--keep-going", "results/ci_a/poses.parquet", "results/ci_a/detections.parquet")
+    result = snakemake(work, "--keep-going", "results/ci_a/poses.parquet", "results/ci_a/detections.parquet")
     assert result.returncode != 0
     log = (work / "results" / "logs" / "check_drive" / "ci_a.log").read_text()
     assert "drive.yaml: field 'sequence': expected 'ci_a', the name the config gives this drive, found 'renamed'" in log
@@ -515,7 +520,7 @@ def test_config_typo_stops_the_workflow_before_any_job(tmp_path):
     bad["sensors"]["camera"]["widht"] = 100
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(bad))
-    result = _snakemake(tmp_path / "work", config=path)
+    result = snakemake(tmp_path / "work", config=path)
     assert result.returncode != 0
     assert "sensors.camera.widht: unknown key" in result.stdout + result.stderr
     assert not (tmp_path / "work" / "results").exists()
@@ -530,7 +535,7 @@ def test_a_yte_template_config_is_refused_before_any_job(tmp_path):
         f"seed: {config['seed']}", f"seed: ?__import__('os').system('touch {marker}') + {config['seed']}", 1)
     path = tmp_path / "template.yaml"
     path.write_text(text)
-    result = _snakemake(tmp_path / "work", config=path)
+    result = snakemake(tmp_path / "work", config=path)
     assert result.returncode != 0 and marker.exists()
     assert f"{path}: field '__use_yte__': expected a plain YAML config" in result.stdout + result.stderr
     assert not (tmp_path / "work" / "results").exists()
@@ -689,12 +694,12 @@ def test_the_learning_curves_reuse_the_main_models_and_score_each_budget(run, tm
     work = tmp_path / "work"
     shutil.copytree(run, work, symlinks=True)
     curves = LearningCurves.from_config(CI)
-    plan = _snakemake(work, "--dry-run", "learning_curves")
+    plan = snakemake(work, "--dry-run", "learning_curves")
     assert plan.returncode == 0, plan.stderr[-3000:]
     assert planned_jobs(plan.stdout + plan.stderr) == {
         "learning_curve_train": len(curves.trained()), "learning_curve_evaluate": len(curves.metrics()),
         "learning_curves": 1}
-    result = _snakemake(work, "learning_curves")
+    result = snakemake(work, "learning_curves")
     assert result.returncode == 0, result.stderr[-4000:]
     table = pd.read_csv(work / "results/tables/learning_curves.csv")
     section = CI["training"]["semantic2d"]
@@ -827,7 +832,7 @@ def test_the_report_links_every_sequences_frame_browser(run, tmp_path):
     import zipfile
 
     report = tmp_path / "report.zip"
-    result = _snakemake(run, "--report", str(report))
+    result = snakemake(run, "--report", str(report))
     assert result.returncode == 0, result.stderr[-3000:]
     with zipfile.ZipFile(report) as zf:
         names = zf.namelist()

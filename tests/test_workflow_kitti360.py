@@ -13,7 +13,7 @@ import yaml
 
 from tests import kitti360_fixture as kf
 from tests.conftest import REPO
-from tests.test_workflow import _snakemake, planned_jobs
+from tests.workflow_support import planned_jobs, snakemake
 from xdmap import artifacts, labels
 from xdmap.drive import RawDrive
 from xdmap.formats import semantickitti
@@ -41,9 +41,9 @@ def k360(tmp_path_factory):
     kf.write_fixture(work / "KITTI-360")
     seen = kf.write_masks(work / "masks")
     config = real_config(work)
-    dry = _snakemake(work, "--dry-run", config=config)
+    dry = snakemake(work, "--dry-run", config=config)
     assert dry.returncode == 0, dry.stderr[-4000:]
-    result = _snakemake(work, config=config)
+    result = snakemake(work, config=config)
     assert result.returncode == 0, result.stderr[-4000:]
     return work, seen, planned_jobs(dry.stdout), config
 
@@ -137,5 +137,5 @@ def test_labels_exports_and_inputs_cover_every_kept_frame_at_the_drives_resoluti
 
 def test_a_finished_real_run_has_nothing_left_to_do(k360):
     work, _, _, config = k360
-    again = _snakemake(work, "--dry-run", config=config)
+    again = snakemake(work, "--dry-run", config=config)
     assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr
