@@ -515,6 +515,13 @@ def test_a_drive_that_fails_its_check_gets_no_detections_or_poses(tmp_path):
     assert not (work / "results" / "logs" / "detect").exists() and not (work / "results" / "logs" / "estimate_poses").exists()
 
 
+def test_a_snakemake_call_past_its_timeout_fails_saying_why(tmp_path):
+    """A run past its limit fails its test with what took how long and how to allow more."""
+    with pytest.raises(pytest.fail.Exception, match=rf"snakemake --dry-run in .* took longer than 0 s "
+                                                    rf"\({FACTOR:g} x the ci run's test\); set XDMAP_TEST_TIMEOUT_FACTOR"):
+        snakemake(tmp_path, "--dry-run", timeout=0.01, basis="the ci run's test")
+
+
 def test_config_typo_stops_the_workflow_before_any_job(tmp_path):
     bad = yaml.safe_load((REPO / "config" / "ci.yaml").read_text())
     bad["sensors"]["camera"]["widht"] = 100
