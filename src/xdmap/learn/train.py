@@ -85,13 +85,6 @@ def step_rng(seed: int, what: str, step: int) -> np.random.Generator:
     return seeding.rng(seed, what, step)
 
 
-def resume_path(model_dir: str | Path) -> Path:
-    """Where a model folder's resume state lives: beside it (Snakemake removes a failed job's
-    output folder, so the state must not be inside it)."""
-    p = Path(model_dir)
-    return p.parent / f".{p.name}.resume.pt"
-
-
 def fit(model, groups: list[dict], batch_loss: Callable[[int], "object"], params: TrainParams, seed: int,
         state: Path, device: str = "cpu", fingerprint: str = "") -> list[dict]:
     """Train ``model`` for params.steps steps of ``batch_loss(step)`` (a scalar loss tensor on a
