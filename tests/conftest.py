@@ -18,6 +18,9 @@ from xdmap.sim.trajectory import Trajectory
 from tests.workflow_support import FACTOR, MEASURED_CI_RUN_S, REPO, BackgroundRun, FinishedRun
 
 
+CI_RUN = pytest.StashKey[BackgroundRun]()
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _ci_run_in_background(request, tmp_path_factory):
     """Start the ci workflow at the session's first test when any collected test reads it
@@ -30,9 +33,6 @@ def _ci_run_in_background(request, tmp_path_factory):
     request.config.stash[CI_RUN] = run
     yield run
     run.stop()
-
-
-CI_RUN = pytest.StashKey[BackgroundRun]()
 
 
 def pytest_terminal_summary(terminalreporter, config):

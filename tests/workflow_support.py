@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,16 +79,24 @@ class FinishedRun:
 
 
 class BackgroundRun:
-    """The ci workflow started now in ``workdir``, its output in ``workdir``/../ci_run.log."""
+    """The ci workflow started now in ``workdir``, its output in ``workdir`` + ``.log`` beside it.
+    Its wall time is taken when it exits, not when a test first waits for it."""
 
     def __init__(self, workdir: Path):
         self.workdir = workdir
         self.log = workdir.parent / f"{workdir.name}.log"
         self.started = time.monotonic()
+        self.ended: float | None = None
         with open(self.log, "w") as out:
             self.proc = subprocess.Popen(command(workdir), stdout=out, stderr=subprocess.STDOUT,
                                          start_new_session=True)
+        self._watcher = threading.Thread(target=self._watch, daemon=True)
+        self._watcher.start()
         self._result: FinishedRun | str | None = None
+
+    def _watch(self) -> None:
+        self.proc.wait()
+        self.ended = time.monotonic()
 
     @property
     def finished(self) -> FinishedRun | None:
@@ -99,17 +108,15 @@ class BackgroundRun:
         failed or ran past its timeout."""
         if self._result is None:
             limit = ci_run_timeout()
-            try:
-                rc = self.proc.wait(timeout=max(limit - (time.monotonic() - self.started), 1.0))
-            except subprocess.TimeoutExpired:
+            self._watcher.join(timeout=max(limit - (time.monotonic() - self.started), 1.0))
+            if self._watcher.is_alive():
                 self.stop()
                 self._result = _why("the ci run", limit, f"the {MEASURED_CI_RUN_S:.0f} s measured for it")
+            elif self.proc.returncode == 0:
+                self._result = FinishedRun(self.workdir, self.ended - self.started)
             else:
-                if rc == 0:
-                    self._result = FinishedRun(self.workdir, time.monotonic() - self.started)
-                else:
-                    self._result = f"the ci run failed (exit {rc}); the end of {self.log}:\n" + \
-                        self.log.read_text()[-4000:]
+                self._result = (f"the ci run failed (exit {self.proc.returncode}); the end of {self.log}:\n"
+                                + self.log.read_text()[-4000:])
         if isinstance(self._result, str):
             pytest.fail(self._result, pytrace=False)
         return self._result
