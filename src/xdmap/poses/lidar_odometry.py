@@ -93,11 +93,6 @@ class LocalMap:
         self.normal_values = np.zeros((0, 3))
         self.normal_due = np.zeros(0, np.int64)  # the scan count at which each normal is refitted
 
-    @property
-    def range_m(self) -> float:
-        """Largest |coordinate| (m) in the odometry frame that a voxel key holds."""
-        return clouds.key_range_m(self.voxel_m)
-
     def __len__(self) -> int:
         return len(self.parts)
 
