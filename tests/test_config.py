@@ -266,3 +266,70 @@ def test_kitti360_rate_is_the_importers():
     from xdmap.drive.kitti360 import FRAME_RATE_HZ
 
     assert KITTI360_RATE_HZ == FRAME_RATE_HZ
+
+
+_OFF_ROUTE = [[-10, 60], [10, 60], [10, 80], [-10, 80]]  # round junction (0, 1), which no ci route drives
+
+
+@pytest.mark.parametrize("polygon, message", [
+    ([[120, 40], [170, 100], [170, 40], [120, 100]], r"edges 0 and 2 cross or touch .expected a simple polygon, not a bow-tie"),
+    ([[120, 40], [170, 40], [145, 40]], "its vertices lie on one line, so it encloses no area"),
+    ([[120, 40], [120.5, 40], [120.5, 40.5]], r"it encloses 0.125 m\^2 .expected at least 1 m\^2"),
+    ([[120, 40], [170, 40], [170, 40], [120, 100]], "vertex 2 repeats vertex 1"),
+    ([[1120, 40], [1170, 40], [1170, 100], [1120, 100]], "lies outside city 'tiny': its nearest road is 980 m away"),
+    ([[-500, -500], [1500, -500], [1500, 1500], [-500, 1500]],
+     r"split.test_areas: every route of sequences lies inside a test area or within split.buffer_m .20 m. of one, so "
+     "no frame would train a model"),
+    (_OFF_ROUTE, "split.test_areas: no simulated route comes within reach of a test area"),
+])
+def test_a_test_area_that_cannot_split_the_run_is_refused(polygon, message):
+    raw = _raw()
+    raw["split"]["test_areas"][0]["polygon"] = polygon
+    with pytest.raises(ConfigError, match=message):
+        validate_config(raw)
+
+
+def test_an_area_off_every_route_is_accepted_beside_one_on_a_route_and_when_nothing_trains():
+    """Only a certain failure is refused: an extra area that no route reaches holds no frames, which
+    the split table shows; without models the test areas need no frames."""
+    raw = _raw()
+    raw["split"]["test_areas"].append({"name": "spare", "city": "tiny", "polygon": _OFF_ROUTE})
+    validate_config(raw)
+    raw = _raw()
+    raw["split"]["test_areas"][0]["polygon"] = _OFF_ROUTE
+    for task in ("semantic2d", "panoptic2d", "semantic3d"):
+        raw["training"][task]["variants"] = []
+    validate_config(raw)
+
+
+@pytest.mark.parametrize("name", ["config", "ci"])
+def test_simulated_drives_stay_within_the_slack_of_their_nominal_roads(name):
+    """The config's route check stands on this: every point a simulated drive passes lies within
+    the slack of the nominal grid roads of its route."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from xdmap.config import ROUTE_SLACK_M, ROUTE_STEP_M, nominal_roads
+    from xdmap.sim.drive import city_from_config
+    from xdmap.sim.trajectory import drive
+
+    cfg = load_config(REPO / "config" / f"{name}.yaml")
+    for seq in cfg["sequences"].values():
+        spec = cfg["cities"][seq["city"]]
+        g = spec["grid"]
+        slack = np.sqrt(2.0) * g["jitter_m"] + g["curve_m"] + 2.0 * spec["road"]["lane_width_m"] + ROUTE_SLACK_M
+        city = city_from_config(seq["city"], cfg)
+        nodes = city.nodes
+        nominal = np.stack([nodes["i"], nodes["j"]], axis=1) * g["block_m"]
+        assert np.abs(nodes[["x", "y"]].to_numpy() - nominal).max() <= g["jitter_m"]
+        path = drive(city, [tuple(r) for r in seq["route"]], seq["speed_mps"])
+        gap, _ = cKDTree(nominal_roads(seq["route"], g["block_m"])).query(np.stack([path.x, path.y], axis=1))
+        assert gap.max() <= slack - ROUTE_STEP_M / 2.0, (seq, gap.max(), slack)
+
+
+def test_a_seed_variant_that_no_task_trains_is_refused():
+    raw = _raw()
+    raw["training"]["seed_variants"] = ["b2_r30_f10_mc"]
+    with pytest.raises(ConfigError, match=r"training.seed_variants.0: 'b2_r30_f10_mc' is not trained by any task, so "
+                                          r"its 2 seeds would train nothing"):
+        validate_config(raw)

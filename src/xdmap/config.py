@@ -20,8 +20,10 @@ from pathlib import Path
 from typing import Any, Iterable
 
 import jsonschema
+import numpy as np
 import yaml
 
+from xdmap.geometry import polygons
 from xdmap.variants import Variant
 
 KITTI360_RATE_HZ = 10.0
@@ -31,6 +33,16 @@ PAPER_BUFFER_M = 100.0
 """The paper's split buffer (m); a shorter split.buffer_m needs split.allow_train_near_test."""
 
 SCHEMA = "schemas/config.schema.yaml"
+
+MIN_TEST_AREA_M2 = 1.0
+"""The least area (m^2) a test-area polygon must enclose."""
+
+ROUTE_SLACK_M = 5.0
+"""Beyond junction jitter, road bulge and lanes: how far (m) a simulated drive may leave the
+nominal grid road it follows (its corners are smoothed)."""
+
+ROUTE_STEP_M = 2.0
+"""Spacing (m) of the points sampled along nominal grid roads."""
 
 
 class ConfigError(ValueError):
@@ -189,6 +201,10 @@ def _check_references(config: dict, source: str) -> None:
                 )
     names = set()
     for k, area in enumerate(config["split"]["test_areas"]):
+        problem = polygons.defect(np.asarray(area["polygon"], np.float64), MIN_TEST_AREA_M2)
+        if problem:
+            raise ConfigError(f"{source}: split.test_areas.{k}.polygon: {area['polygon']} cannot bound a test area: "
+                              f"{problem}")
         if area["city"] not in cities and area["city"] not in worlds:
             known = ", ".join([*cities, *sorted(worlds)])
             raise ConfigError(f"{source}: split.test_areas.{k}.city: unknown city '{area['city']}' (expected one of: {known})")
@@ -202,6 +218,7 @@ def _check_references(config: dict, source: str) -> None:
                           "train frames would see test-area objects from close by (expected >= "
                           f"{PAPER_BUFFER_M:g}, or split.allow_train_near_test: true to accept that)")
     _check_variants(config, source)
+    _check_test_areas_on_the_grid(config, source)
     detector = config["detector"]
     if detector["kind"] == "mask2former" and detector["mask2former"]["checkpoint"] is None:
         raise ConfigError(f"{source}: detector.mask2former.checkpoint: expected a local checkpoint directory "
@@ -244,6 +261,73 @@ def _check_variants(config: dict, source: str) -> None:
                 raise ConfigError(f"{source}: {key}.{k}: {err}") from None
 
 
+def _grid_xy(ij: np.ndarray, block_m: float) -> np.ndarray:
+    """Nominal positions (m) of grid junctions [N,2] (i, j): xdmap.sim.city places junction (i, j)
+    at (i, j) * block_m, jittered by up to jitter_m per axis (a test keeps the two in step)."""
+    return np.asarray(ij, np.float64) * block_m
+
+
+def nominal_roads(route: list, block_m: float, step_m: float = ROUTE_STEP_M) -> np.ndarray:
+    """[N,2] points every ``step_m`` (m) along the nominal grid roads that a simulated route may
+    drive: a leg along one grid row or column follows it; a leg that changes both i and j takes
+    some shortest path, which uses only roads inside the leg's box of junctions, so all of those
+    are included. A superset of the route, before jitter, bulges and lanes."""
+    points = []
+    for (i0, j0), (i1, j1) in zip(route[:-1], route[1:]):
+        (ia, ib), (ja, jb) = sorted((i0, i1)), sorted((j0, j1))
+        ends = [((ia, j), (ib, j)) for j in range(ja, jb + 1)] + [((i, ja), (i, jb)) for i in range(ia, ib + 1)]
+        for a, b in ends:
+            a, b = _grid_xy(a, block_m), _grid_xy(b, block_m)
+            n = max(int(np.ceil(np.linalg.norm(b - a) / step_m)), 1)
+            points.append(a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a))
+    return np.concatenate(points)
+
+
+def _check_test_areas_on_the_grid(config: dict, source: str) -> None:
+    """Test areas of a synthetic city must come near its roads; when models train, the simulated
+    drives must hold test frames and training frames. Checked on the nominal grid with a slack
+    (jitter, bulge, lanes, smoothed corners) so that only a certain failure is refused; the split
+    itself (xdmap.split.check_split) refuses an empty split that this cannot foresee, e.g. of
+    imported drives, whose positions are known only after their poses."""
+    cities, split = config["cities"], config["split"]
+    areas = split["test_areas"]
+    if not areas:
+        return
+    slack = {name: np.sqrt(2.0) * c["grid"]["jitter_m"] + c["grid"]["curve_m"] + 2.0 * c["road"]["lane_width_m"]
+             + ROUTE_SLACK_M + ROUTE_STEP_M / 2.0 for name, c in cities.items()}
+    for k, area in enumerate(areas):
+        city = cities.get(area["city"])
+        if city is None:
+            continue  # an imported world
+        g = city["grid"]
+        roads = nominal_roads([[0, 0], [g["nx"] - 1, g["ny"] - 1]], g["block_m"])
+        gap = float(polygons.distance(np.asarray(area["polygon"], np.float64), roads).min())
+        if gap > slack[area["city"]]:
+            span = (g["nx"] - 1) * g["block_m"], (g["ny"] - 1) * g["block_m"]
+            raise ConfigError(f"{source}: split.test_areas.{k}.polygon: lies outside city '{area['city']}': its nearest "
+                              f"road is {gap:.0f} m away (expected an area within {slack[area['city']]:.0f} m of a road; "
+                              f"the city's junctions span x 0 to {span[0]:g} m, y 0 to {span[1]:g} m)")
+    trained = any(config["training"][t]["variants"] for t in ("semantic2d", "panoptic2d", "semantic3d"))
+    if not trained or any(s["source"] != "simulated" for s in config["sequences"].values()):
+        return
+    has_test = has_train = False
+    for seq in config["sequences"].values():
+        here = [np.asarray(a["polygon"], np.float64) for a in areas if a["city"] == seq["city"]]
+        xy = nominal_roads(seq["route"], cities[seq["city"]]["grid"]["block_m"])
+        d = np.min([polygons.signed_distance(p, xy) for p in here], axis=0) if here else np.full(len(xy), np.inf)
+        tol = slack[seq["city"]]  # a frame lies within tol of some point: its distance is within tol of theirs
+        has_test |= bool((d <= tol).any())
+        has_train |= bool((d > split["buffer_m"] - tol).any())
+    if not has_test:
+        raise ConfigError(f"{source}: split.test_areas: no simulated route comes within reach of a test area, so no "
+                          "frame would be a test frame to evaluate the models on (expected an area on a route of "
+                          "sequences)")
+    if not has_train:
+        raise ConfigError(f"{source}: split.test_areas: every route of sequences lies inside a test area or within "
+                          f"split.buffer_m ({split['buffer_m']:g} m) of one, so no frame would train a model "
+                          "(expected a smaller area, or a route that leaves it)")
+
+
 def _check_training(config: dict, source: str) -> None:
     """Training variants must be rendered; the protocol's reference must be too when anything trains."""
     training, rendered = config["training"], config["labels"]["variants"]
@@ -257,6 +341,12 @@ def _check_training(config: dict, source: str) -> None:
                               "(expected variants that are rendered)")
         if len(set(variants)) != len(variants):
             raise ConfigError(f"{source}: training.{task}.variants: a variant is listed twice ({variants})")
+    every = {v for task in ("semantic2d", "panoptic2d", "semantic3d") for v in training[task]["variants"]}
+    for k, name in enumerate(training["seed_variants"]):
+        if trained and name not in every:
+            raise ConfigError(f"{source}: training.seed_variants.{k}: '{name}' is not trained by any task, so its "
+                              f"{training['seeds']} seeds would train nothing (expected a variant of "
+                              "training.<task>.variants)")
     if trained and not config["split"]["test_areas"]:
         raise ConfigError(f"{source}: split.test_areas: models are trained, but no test area holds frames to "
                           "evaluate them on (expected at least one area, or no training variants)")

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from matplotlib.path import Path as Polygon
 from scipy.spatial import cKDTree
 
 from scipy.sparse import coo_matrix
@@ -34,6 +33,7 @@ from scipy.sparse.csgraph import connected_components
 from xdmap import artifacts
 from xdmap.config import PAPER_BUFFER_M
 from xdmap.drive import RawDrive
+from xdmap.geometry import polygons
 from xdmap.geometry.primitives import centres
 from xdmap.variants import Variant, sampled_frames
 
@@ -61,12 +61,7 @@ class TestArea:
 
     def distance(self, xy: np.ndarray) -> np.ndarray:
         """Distance (m) of points [N,2] to the polygon: 0 inside, else to the nearest edge."""
-        a, b = self.polygon, np.roll(self.polygon, -1, axis=0)
-        ab = b - a
-        w = np.clip(np.einsum("npk,pk->np", xy[:, None, :] - a[None], ab) / np.einsum("pk,pk->p", ab, ab), 0.0, 1.0)
-        nearest = a[None] + w[..., None] * ab[None]
-        d = np.linalg.norm(xy[:, None, :] - nearest, axis=2).min(axis=1)
-        return np.where(Polygon(self.polygon).contains_points(xy), 0.0, d)
+        return polygons.distance(self.polygon, xy)
 
 
 def areas_from_config(test_areas: list[dict]) -> list[TestArea]:
