@@ -128,3 +128,23 @@ def test_labels_rendered_in_parts_and_joined_are_the_one_piece_bytes(scene, tmp_
     with pytest.raises(artifacts.ArtifactError, match="variant"):
         write(tmp_path / "other.npz", joined_parts(drive, Variant.parse("xdmap_r50_f10_mc"), split, parts))
     assert not any(p.name.startswith(("short", "twice", "other")) for p in tmp_path.iterdir())
+
+
+def test_an_empty_map_file_is_not_rendered_unless_the_config_accepts_it(scene):
+    """A map.parquet without elements (e.g. one emptied by hand) would label every frame background:
+    render_labels refuses it for XD-MAP variants; the baselines do not read the map."""
+    from xdmap.mapping.empty import EmptyMapError
+    from xdmap.render.sequence import RenderParams, render_frames
+    from xdmap.split import TEST, split_sequence
+    from xdmap.variants import Variant
+
+    drive, track, table, _ = scene
+    split = split_sequence(drive.meta.sequence, "tiny", drive.truth_poses(), [], 100.0, eval_every=5)
+    split.loc[split.index[-10:], ["split", "evaluate"]] = [TEST, True]
+    empty, no_map = artifacts.DETECTIONS.empty(), table.iloc[:0]
+    with pytest.raises(EmptyMapError, match=r"labels xdmap_r50_f2_mc: map: the map has no element"):
+        next(render_frames(drive, Variant.parse("xdmap_r50_f2_mc"), no_map, empty, track, split))
+    _, labels = next(render_frames(drive, Variant.parse("xdmap_r50_f2_mc"), no_map, empty, track, split,
+                                   RenderParams(allow_empty_map=True)))
+    assert not labels.semantic.any()
+    next(render_frames(drive, Variant.parse("b1_r50_f10_mc"), no_map, empty, track, split))

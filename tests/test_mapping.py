@@ -421,3 +421,19 @@ def test_the_city_map_never_joins_two_elements_of_one_sequence():
     city = fuse({"a": a, "b": b}, CityParams(fuse_m=1.0))
     objects = city.groupby("object")["sequence"].apply(list)
     assert all(len(s) == len(set(s)) for s in objects) and city["object"].nunique() == 2
+
+
+def test_an_empty_city_map_stops_the_run_unless_the_config_accepts_it(ci_drive, caplog):
+    """Sequences that map nothing give a city map without elements: every XD-MAP label would be
+    background, so it is an error naming the key, or, with mapping.allow_empty, a logged choice."""
+    from xdmap.mapping.city import Source, city_map
+    from xdmap.mapping.empty import EmptyMapError
+
+    drive = RawDrive.open(ci_drive)
+    sources = [Source(drive, artifacts.DETECTIONS.empty(), None)]
+    with pytest.raises(EmptyMapError, match=r"city map of sequences ci_a: the map has no element.*set "
+                                            r"mapping.allow_empty: true"):
+        city_map(sources, MapParams())
+    with caplog.at_level(logging.WARNING):
+        table, _ = city_map(sources, MapParams(allow_empty=True))
+    assert len(table) == 0 and "ci_a: the map has no element (mapping.allow_empty)" in caplog.text

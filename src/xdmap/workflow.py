@@ -272,9 +272,10 @@ def browser_inputs(config: dict, seq: str) -> dict[str, object]:
 
 
 def label_params(config: dict) -> dict:
-    """The labels section without ``chunks``: the labels are the same for any count, so a change
-    of it renders nothing again."""
-    return {k: v for k, v in config["labels"].items() if k != "chunks"}
+    """The labels section without ``chunks`` (the labels are the same for any count, so a change
+    of it renders nothing again), and whether an empty map may be rendered (mapping.allow_empty)."""
+    return {**{k: v for k, v in config["labels"].items() if k != "chunks"},
+            "allow_empty_map": config["mapping"]["allow_empty"]}
 
 
 def evaluation_params(config: dict) -> dict:

@@ -52,6 +52,7 @@ class MapParams:
     min_detection_rate: float = 0.2
     visibility: VisibilityParams = VisibilityParams()
     facing: FacingParams = FacingParams()
+    allow_empty: bool = False
 
     @staticmethod
     def from_config(section: dict) -> "MapParams":
@@ -61,7 +62,7 @@ class MapParams:
         return MapParams(part(GateParams, "gate"), part(AssociationParams, "association"), part(FitParams, "fit"),
                          section["min_points"], section["min_ray_baseline_deg"], section["max_ray_sigma_m"],
                          section["min_views"], section["min_detection_rate"], part(VisibilityParams, "visibility"),
-                         part(FacingParams, "facing"))
+                         part(FacingParams, "facing"), section["allow_empty"])
 
 
 def evidence(obs: list[Observation]) -> Evidence:

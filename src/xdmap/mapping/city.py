@@ -37,6 +37,7 @@ from xdmap import artifacts
 from xdmap.drive import RawDrive
 from xdmap.mapping.associate import CYLINDER_CLASSES
 from xdmap.mapping.build import MapParams, build_map
+from xdmap.mapping.empty import refuse_empty
 from xdmap.motion import PoseTrack
 
 log = logging.getLogger(__name__)
@@ -83,14 +84,17 @@ def _key_points(table: pd.DataFrame) -> np.ndarray:
 def city_map(sources: list[Source], params: MapParams = MapParams(), city: CityParams = CityParams(),
              workers: int = 1) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(artifacts.CITY_MAP, artifacts.CITY_REJECTED) of a city's sources: each sequence mapped alone
-    (build_map, ``workers`` processes), then fused (:func:`fuse`)."""
+    (build_map, ``workers`` processes), then fused (:func:`fuse`). A city map without elements is an
+    EmptyMapError unless params.allow_empty."""
     maps, rejected = {}, []
     for source in sources:
         seq = source.drive.meta.sequence
         maps[seq], out = build_map(source.drive, source.detections, source.track, params, workers)
         rejected.append(out.assign(sequence=seq))
     rejected = pd.concat(rejected, ignore_index=True) if rejected else artifacts.CITY_REJECTED.empty()
-    return fuse(maps, city), artifacts.CITY_REJECTED.conform(rejected)
+    table = fuse(maps, city)
+    refuse_empty(table, f"city map of sequences {', '.join(maps)}", params.allow_empty)
+    return table, artifacts.CITY_REJECTED.conform(rejected)
 
 
 def fuse(maps: dict[str, pd.DataFrame], params: CityParams = CityParams()) -> pd.DataFrame:

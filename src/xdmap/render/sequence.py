@@ -22,6 +22,7 @@ from tqdm import tqdm
 from xdmap import artifacts
 from xdmap.artifacts import FrameLabels, SequenceLabels
 from xdmap.drive import RawDrive
+from xdmap.mapping.empty import refuse_empty
 from xdmap.motion import PoseTrack, scan_at_reference
 from xdmap.parallel import even_part
 from xdmap.render.baselines import BaselineParams, render_baseline
@@ -37,15 +38,18 @@ log = logging.getLogger(__name__)
 class RenderParams:
     labels: LabelParams = LabelParams()
     baseline: BaselineParams = BaselineParams()
+    allow_empty_map: bool = False
 
     @staticmethod
     def from_config(section: dict) -> "RenderParams":
-        """From the validated ``labels`` config section (tau comes with each variant)."""
+        """From the rule's label parameters (xdmap.workflow.label_params: the validated ``labels``
+        section and mapping.allow_empty; tau comes with each variant)."""
         return RenderParams(
             LabelParams(min_area_deg2=section["min_area_deg2"], dilate_deg=section["dilate_deg"],
                         margin_traffic_light_m=section["margin_traffic_light_m"],
                         margin_pole_m=section["margin_pole_m"], sign_depth_m=section["sign_depth_m"]),
-            BaselineParams(section["baseline_depth_percentile"], section["b1_depth_margin_m"]))
+            BaselineParams(section["baseline_depth_percentile"], section["b1_depth_margin_m"]),
+            section["allow_empty_map"])
 
 
 def label_frames(drive: RawDrive, variant: Variant, split: pd.DataFrame, part: tuple[int, int] | None = None
@@ -63,6 +67,8 @@ def render_frames(drive: RawDrive, variant: Variant, table: pd.DataFrame, detect
     at a time (a writer streams them: artifacts.write_labels); table: the map (artifacts.MAP),
     split: this sequence's. Each frame's labels depend on that frame alone."""
     meta = drive.meta
+    if variant.method == "xdmap":
+        refuse_empty(table, f"{meta.sequence}: labels {variant.name}: map", params.allow_empty_map)
     frames = label_frames(drive, variant, split, part)
     zeros = np.zeros(meta.lidar.shape, np.uint8)
     by_frame = {int(f): rows for f, rows in detections.groupby("frame")} if len(detections) else {}

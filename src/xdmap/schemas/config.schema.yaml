@@ -353,6 +353,7 @@ $defs:
     description: The semantic parametric map (results/{seq}/map.parquet), one primitive per object.
     properties:
       scope: {type: string, enum: [city, sequence], default: city, description: "city: one map per city (results/maps/{city}/map.parquet), the maps of every sequence that drives through it fused by object; each sequence's map.parquet is its view (its own elements, and the objects only others mapped, moved into its frame); an edit to one sequence refits its city's map and relabels every sequence of the city. sequence: a map per sequence from its own detections alone."}
+      allow_empty: {type: boolean, default: false, description: "Accept a map without any element (a city map in scope city, a sequence map in scope sequence): its XD-MAP labels are then background everywhere, and the jobs log it. Without it such a map stops the run, naming the map and this key, since every XD-MAP label set would be empty."}
       city:
         type: object
         additionalProperties: false
