@@ -389,9 +389,10 @@ KILL_POINTS = {  # what shows that the run is at each point: a drive's part bein
 
 def test_killed_three_times_then_resumed_equals_a_clean_run_byte_for_byte(ci_run, tmp_path):
     """On a copy of the ci run without ci_b's drive, one of its label sets and one model: kill -9
-    of the whole run (Snakemake and its jobs) while a part of the drive is written, while the
-    labels are rendered and while the model trains; each time --unlock and resume with
-    --rerun-incomplete. Every output then equals the clean run's byte for byte (the three redone
+    of the whole run (Snakemake and its jobs) while a part of the drive is written and while the
+    labels are rendered, and SIGTERM to it while the model trains (the job says so in its log,
+    leaves no temporary, and Snakemake exits and unlocks by itself); each time --unlock and resume
+    with --rerun-incomplete. Every output then equals the clean run's byte for byte (the three redone
     in new processes), and nothing temporary is left. Then the pose rule runs again and gives
     the same bytes."""
     import os
@@ -418,8 +419,15 @@ def test_killed_three_times_then_resumed_equals_a_clean_run_byte_for_byte(ci_run
             assert job.poll() is None, f"the run ended before {point}"
             assert time.monotonic() < deadline, f"the run did not reach {point} in {limit:.0f} s ({basis} x {FACTOR:g})"
             time.sleep(0.05)
-        os.killpg(job.pid, signal.SIGKILL)
-        job.wait(timeout=60)
+        if point == "train":  # a scheduler's or a terminal's stop: SIGTERM to the whole group
+            os.killpg(job.pid, signal.SIGTERM)
+            assert job.wait(timeout=limit) != 0  # Snakemake sees its job fail and exits by itself
+            log = (work / "results/logs/train/semantic2d" / KILLED_VARIANT / "seed0.log").read_text()
+            assert "stopped by SIGTERM: its temporaries are removed" in log
+            assert not list((work / "results").rglob("*.tmp*")) and not (work / ".snakemake/locks").exists()
+        else:
+            os.killpg(job.pid, signal.SIGKILL)
+            job.wait(timeout=60)
         assert subprocess.run(command(work, "--unlock"), capture_output=True).returncode == 0
     final = snakemake(work, *resume, timeout=limit, basis=basis)
     assert final.returncode == 0, final.stderr[-4000:]
@@ -435,6 +443,29 @@ def test_killed_three_times_then_resumed_equals_a_clean_run_byte_for_byte(ci_run
     assert {k: v for k, v in _result_hashes(work).items() if k.endswith("poses.parquet")} == {
         k: v for k, v in clean.items() if k.endswith("poses.parquet")}
 
+
+
+def test_a_second_snakemake_on_a_running_directory_is_refused_and_the_first_goes_on(tmp_path):
+    """Two runs on one results folder would write the same files: the second is refused at once
+    (Snakemake's lock on the outputs), naming the lock, and the first is not disturbed."""
+    import os
+    import signal
+    import time
+
+    first = subprocess.Popen(command(tmp_path), stdout=subprocess.DEVNULL,  # the whole ci run: minutes
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + timeout_after(60.0)
+        while not list((tmp_path / ".snakemake/locks").glob("*.lock")):
+            assert first.poll() is None and time.monotonic() < deadline, "the first run never took its lock"
+            time.sleep(0.05)
+        second = snakemake(tmp_path, "results/drives/ci_a", timeout=timeout_after(60.0),
+                           basis="60 s for a run to start and meet the lock")
+        assert second.returncode != 0 and "Directory cannot be locked" in second.stdout + second.stderr
+        assert first.poll() is None  # still running
+    finally:
+        os.killpg(first.pid, signal.SIGTERM)
+        first.wait(timeout=300)
 
 # of ci_a, what its city's map reaches: its map view and all that reads it (quality, reprojection,
 # labels and what reads them), and its frame browser; not its drive, detections, poses or inputs
@@ -752,6 +783,29 @@ def test_training_is_deterministic(run, tmp_path):
     saved = torch.load(run / "results/models" / task / variant / "seed0/model.pt", weights_only=False)["state_dict"]
     assert again.keys() == saved.keys() and all(torch.equal(again[k], saved[k]) for k in saved)
 
+
+
+def test_a_batch_larger_than_the_training_set_draws_with_replacement_and_says_so(run, tmp_path, caplog):
+    """Batches draw frames with replacement, so a batch larger than the training set is valid: the
+    run trains, and the log says that every batch repeats frames."""
+    import copy
+    import logging
+
+    from xdmap.learn.jobs import train_job
+
+    task, variant = "semantic2d", "xdmap_r50_f10_mc"
+    training = copy.deepcopy(CI["training"])
+    training[task]["train"].update(steps=1, batch_size=150)
+    paths = {k: [run / p for p in v] for k, v in targets.training_inputs(CI, variant).items()}
+    out = {name: str(tmp_path / f"m.{name}") for name in ("model", "normalisation", "config", "curve_csv")}
+    out["curve_png"] = str(tmp_path / "loss.png")
+    with caplog.at_level(logging.WARNING):
+        train_job(task, variant, 0, training, CI["seed"], paths["inputs"], paths["labels"], paths["splits"],
+                  paths["drives"], paths["poses"], out)
+    record = yaml.safe_load(Path(out["config"]).read_text())
+    assert record["train"]["batch_size"] == 150 and record["training_frames"] < 150
+    assert (f"batch 150 is larger than the {record['training_frames']} training frames: batches draw frames with "
+            "replacement") in caplog.text
 
 # ------------------------------------------------------------------------------ the frame browser
 

@@ -14,6 +14,7 @@ so the next writer of the same path removes every one whose process is gone on t
 from __future__ import annotations
 
 import contextlib
+import errno
 import glob
 import io
 import logging
@@ -85,46 +86,69 @@ def _umask() -> int:
     return mask
 
 
+STORAGE_ERRORS = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is used up",
+                  errno.EROFS: "the file system is read-only", errno.EFBIG: "the file is larger than the file system allows"}
+"""OSError numbers that say the results' storage refused a write, whatever the writer."""
+
+
+@contextlib.contextmanager
+def _storage_named(path: Path) -> Iterator[None]:
+    """Re-raise a write refused by the storage (STORAGE_ERRORS) as an OSError that names the result
+    being written, not the temporary, and says that nothing took its name."""
+    try:
+        yield
+    except OSError as err:
+        if err.errno not in STORAGE_ERRORS or str(path) in str(err.args[-1]):
+            raise
+        raise OSError(err.errno, f"{path}: not written: {STORAGE_ERRORS[err.errno]} ({os.strerror(err.errno)}); "
+                                 "nothing was left under its name, and the previous version, if any, is kept "
+                                 "(expected a writable results folder with free space)") from err
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; move it onto ``path`` only on success. The result
-    gets the permissions of a normally created file (mkstemp's are owner-only)."""
+    gets the permissions of a normally created file (mkstemp's are owner-only). A full or read-only
+    disk is an OSError naming ``path`` (:data:`STORAGE_ERRORS`)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale(path)
-    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=".tmp" + path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, path)
-    finally:
-        tmp_path.unlink(missing_ok=True)
+    with _storage_named(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale(path)
+        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=".tmp" + path.suffix, dir=path.parent)
+        os.close(fd)
+        tmp_path = Path(tmp)
+        try:
+            yield tmp_path
+            os.chmod(tmp_path, 0o666 & ~_umask())
+            os.replace(tmp_path, path)
+        finally:
+            tmp_path.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager
 def atomic_dir(path: str | Path) -> Iterator[Path]:
     """Yield a fresh temporary directory beside ``path``; it replaces ``path`` on success, with the
-    permissions of a normally created folder (mkdtemp's are owner-only)."""
+    permissions of a normally created folder (mkdtemp's are owner-only). A full or read-only disk
+    is an OSError naming ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale(path)
-    tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), suffix=".tmp", dir=path.parent))
-    try:
-        yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())
-        old = None
-        if path.exists() or path.is_symlink():
-            # move the old folder aside first: a crash in between never loses both versions
-            old = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), suffix=".old", dir=path.parent))
-            os.replace(path, old / "previous")
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
+    with _storage_named(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale(path)
+        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), suffix=".tmp", dir=path.parent))
+        try:
+            yield tmp
+            os.chmod(tmp, 0o777 & ~_umask())
+            old = None
+            if path.exists() or path.is_symlink():
+                # move the old folder aside first: a crash in between never loses both versions
+                old = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), suffix=".old", dir=path.parent))
+                os.replace(path, old / "previous")
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp)
 
 
 @contextlib.contextmanager

@@ -96,6 +96,9 @@ def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], trai
         dataset = PointSet([(s.drive, s.track, s.labels, f) for s, f in zip(sequences, frames)], variant_mc)
     log.info("%s: %d training frames of %d sequences; %d steps at batch %d (%.1f passes)", task, len(dataset),
              len(sequences), train.steps, train.batch_size, train.steps * train.batch_size / len(dataset))
+    if train.batch_size > len(dataset):
+        log.warning("%s: batch %d is larger than the %d training frames: batches draw frames with replacement, so "
+                    "every batch repeats frames (training.%s.train.batch_size)", task, train.batch_size, len(dataset), task)
     torch.manual_seed(seed)
     model = build(task, model_section, norm, device)
     log.info("%s: %d parameters", task, sum(p.numel() for p in model.net.parameters()))
