@@ -116,7 +116,8 @@ BATTERY = {
     "test_config.py": [
         "test_bad_config_is_rejected_naming_the_key", "test_unreadable_yaml_names_the_file",
         "test_training_variants_must_be_rendered", "test_a_zero_rate_variant_is_a_config_error",
-        "test_duplicate_test_area_names_are_a_config_error", "test_a_template_config_is_refused_unless_allowed"],
+        "test_duplicate_test_area_names_are_a_config_error", "test_a_template_config_is_refused_unless_allowed",
+        "test_a_test_area_that_cannot_split_the_run_is_refused", "test_a_seed_variant_that_no_task_trains_is_refused"],
     "test_artifacts.py": [
         "test_a_table_that_breaks_its_schema_is_not_written", "test_reading_names_the_file_and_the_field",
         "test_poses_with_bad_values_are_refused", "test_a_flipped_bit_in_a_parquet_page_is_caught",
@@ -137,14 +138,19 @@ BATTERY = {
     "test_poses.py": [
         "test_wheel_odometry_chains_increments_and_refuses_gaps", "test_fusion_without_gnss_during_the_drive_is_an_error",
         "test_fusion_with_a_single_gnss_fix_is_an_error_naming_the_file", "test_an_empty_scan_falls_back_to_the_wheels"],
-    "test_mapping.py": ["test_empty_detections_give_an_empty_map_and_a_warning"],
+    "test_mapping.py": ["test_empty_detections_give_an_empty_map_and_a_warning",
+                        "test_an_empty_city_map_stops_the_run_unless_the_config_accepts_it"],
+    "test_breakdown.py": ["test_an_empty_map_file_is_not_rendered_unless_the_config_accepts_it"],
     "test_baselines.py": ["test_no_detections_leaves_background_in_view_and_ignore_outside"],
     "test_xdmap_labels.py": ["test_an_empty_map_labels_every_pixel_and_point_background"],
     "test_motion.py": ["test_empty_scan_compensates_to_empty"],
     "test_range2d.py": ["test_targets_reject_an_unknown_task", "test_the_loss_copes_with_a_frame_without_masks"],
     "test_cylinder3d.py": ["test_params_from_config_rejects_unknown_keys"],
     "test_io.py": ["test_atomic_path_leaves_nothing_on_failure_and_normal_permissions_on_success",
-                   "test_a_rerun_removes_what_a_killed_writer_left_and_nothing_else"],
+                   "test_a_rerun_removes_what_a_killed_writer_left_and_nothing_else",
+                   "test_a_full_disk_is_an_error_naming_the_result_and_keeps_the_previous_version",
+                   "test_a_results_folder_turned_read_only_mid_run_is_an_error_naming_the_result",
+                   "test_a_job_stopped_by_sigterm_removes_its_temporaries_and_says_why"],
     "test_learn.py": ["test_a_killed_training_resumes_to_the_same_weights_as_an_uninterrupted_one",
                       "test_resume_state_of_another_run_is_not_resumed",
                       "test_a_model_file_that_would_run_code_is_refused_and_runs_nothing",
@@ -159,7 +165,9 @@ BATTERY = {
         "test_config_typo_stops_the_workflow_before_any_job", "test_a_yte_template_config_is_refused_before_any_job",
         "test_a_drive_that_fails_its_check_gets_no_detections_or_poses",
         "test_killed_three_times_then_resumed_equals_a_clean_run_byte_for_byte",
-        "test_a_config_with_every_key_reordered_reruns_nothing"],
+        "test_a_config_with_every_key_reordered_reruns_nothing",
+        "test_a_batch_larger_than_the_training_set_draws_with_replacement_and_says_so",
+        "test_a_second_snakemake_on_a_running_directory_is_refused_and_the_first_goes_on"],
 }
 
 
