@@ -14,6 +14,7 @@ import pytest
 
 from xdmap import artifacts, io
 from xdmap.artifacts import ArtifactError
+from xdmap.learn import checkpoint
 from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.semantic import ConfusionMatrix
 
@@ -388,7 +389,7 @@ def test_a_city_folder_loads_without_a_config(ci_config, tmp_path):
     ("pose_quality.json", lambda p: artifacts.POSE_QUALITY.load(p)),
     ("labels.npz", lambda p: artifacts.load_labels(p)),
     ("inputs.npz", lambda p: artifacts.load_inputs(p)),
-    ("model.pt", lambda p: artifacts.load_model(p)),
+    ("model.pt", lambda p: checkpoint.read_model(p)),
 ])
 def test_a_directory_where_a_result_file_belongs_is_refused(tmp_path, name, load):
     """Snakemake takes a folder standing at an output's path as made, and Parquet would read it as

@@ -409,15 +409,15 @@ def _the_payload_is_live(path: Path, marker: Path) -> None:
 def test_a_model_round_trips_through_the_safe_loader(ci_config, tmp_path, task):
     import torch
 
-    from xdmap import artifacts
+    from xdmap.learn import checkpoint, models
     from xdmap.learn.data import Normalisation
     from xdmap.learn.models import build
 
     torch.manual_seed(0)
     section = ci_config["training"][task]["model"]
     model = build(task, section, Normalisation((1.0, 2.0, 3.0, 4.0, 5.0), (1.0, 1.0, 1.0, 1.0, 2.0)))
-    artifacts.save_model(tmp_path / "model.pt", model, task, "xdmap_r50_f10_mc", 0, section)
-    identity, loaded = artifacts.load_model(tmp_path / "model.pt", task=task)
+    checkpoint.save_model(tmp_path / "model.pt", model, task, "xdmap_r50_f10_mc", 0, section)
+    identity, loaded = models.load(tmp_path / "model.pt", task=task)
     assert identity == {"task": task, "variant": "xdmap_r50_f10_mc", "seed": 0}
     assert loaded.norm == model.norm
     for (name, a), b in zip(model.net.state_dict().items(), loaded.net.state_dict().values()):
@@ -426,11 +426,12 @@ def test_a_model_round_trips_through_the_safe_loader(ci_config, tmp_path, task):
 
 def test_a_model_file_that_would_run_code_is_refused_and_runs_nothing(tmp_path):
     from xdmap import artifacts
+    from xdmap.learn import models
 
     path = tmp_path / "model.pt"
     marker = _armed(path, {"artifact": "model", "task": "semantic3d", "variant": "xdmap_r50_f10_mc", "seed": 0})
     with pytest.raises(artifacts.ArtifactError) as info:
-        artifacts.load_model(path)
+        models.load(path)
     assert info.value.path == str(path) and "weights_only=True" in str(info.value), str(info.value)
     assert not marker.exists()
     _the_payload_is_live(path, marker)

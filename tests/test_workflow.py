@@ -18,6 +18,7 @@ from tests.conftest import REPO
 from tests.workflow_support import FACTOR, SNAKEMAKE, command, planned_jobs, snakemake, timeout_after
 from xdmap import artifacts, figures, io, labels
 from xdmap import workflow as targets
+from xdmap.learn import checkpoint
 from xdmap.config import load_config, validate_config
 from xdmap.drive import RawDrive
 from xdmap.poses.quality import GOALS, pose_quality
@@ -626,7 +627,7 @@ def test_tables_2_and_3_hold_the_papers_rows_with_ours_and_the_papers_values(run
         # a table's value is the seed mean of its metrics file
         row = table[table["variant"] == "xdmap_r50_f10_mc"].iloc[0]
         task = "semantic3d" if name == "table3" else "semantic2d"
-        m, ref = artifacts.load_model_metrics(run / "results" / "metrics" / task / "xdmap_r50_f10_mc.json")
+        m, ref = checkpoint.load_model_metrics(run / "results" / "metrics" / task / "xdmap_r50_f10_mc.json")
         assert ref == "xdmap_r50_f10_mc"
         assert row["mIoU"] == pytest.approx(m.summary["protocol"]["mIoU"]["mean"], abs=1e-9)
         assert len(m.summary["truth"]["mIoU"]["seeds"]) == 2
@@ -639,7 +640,7 @@ def test_tables_2_and_3_hold_the_papers_rows_with_ours_and_the_papers_values(run
 
     for claim, row in zip(claims_list(), claims.itertuples()):
         metric = METRICS[claim.metric][1]
-        per = [artifacts.load_model_metrics(run / "results" / "metrics" / t / f"{v}.json")[0].counts["truth"]
+        per = [checkpoint.load_model_metrics(run / "results" / "metrics" / t / f"{v}.json")[0].counts["truth"]
                for _, t, v in claim.terms]
         silent = any(silent_classes(c, metric) for counts in per for c in counts)
         zero = all(not scores(c)[metric] > 0 for counts in per for c in counts)
@@ -660,7 +661,7 @@ def test_a_metric_recomputed_from_the_saved_predictions(run):
     from xdmap.render.range_image import project_points
 
     for task in ("semantic2d", "semantic3d"):
-        m, _ = artifacts.load_model_metrics(run / "results" / "metrics" / task / "xdmap_r50_f10_mc.json")
+        m, _ = checkpoint.load_model_metrics(run / "results" / "metrics" / task / "xdmap_r50_f10_mc.json")
         cm = ConfusionMatrix()
         for seq in ("ci_a", "ci_b"):
             folder = run / "results" / "predictions" / task / "xdmap_r50_f10_mc" / "seed0" / seq
@@ -746,7 +747,7 @@ def test_the_learning_curves_reuse_the_main_models_and_score_each_budget(run, tm
         (v, b, int(round(section["steps"] * b))) for v in curves.variants for b in (0.5, 1.0))
     assert (table["metric"] == "mIoU").all() and table["score"].between(0, 100).all()
     for variant in curves.variants:
-        main, _ = artifacts.load_model_metrics(work / f"results/metrics/semantic2d/{variant}.json")
+        main, _ = checkpoint.load_model_metrics(work / f"results/metrics/semantic2d/{variant}.json")
         x1 = table[(table["variant"] == variant) & (table["budget"] == 1.0)]["score"].item()
         assert x1 == pytest.approx(scores(main.counts["truth"][0])["mIoU"], abs=0.051)  # the table's 1 decimal
     ordering = pd.read_csv(work / "results/tables/learning_curves_ordering.csv")

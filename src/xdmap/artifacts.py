@@ -28,8 +28,9 @@ and what was found. Aggregating rules pair their inputs by that recorded identit
 | labels/{variant}/{seq}/labels.npz     | write_labels (save_labels) | load_labels                |
 | labels/{variant}/{seq}/quality.json   | save_label_quality         | load_label_quality         |
 | inputs/{mc}/{seq}/inputs.npz          | write_inputs (save_inputs) | load_inputs                |
-| models/{task}/{variant}/seed{k}/model.pt | save_model              | load_model                 |
-| metrics/{task}/{variant}.json         | save_model_metrics         | load_model_metrics         |
+| models/{task}/{variant}/seed{k}/model.pt | learn.checkpoint.save_model | learn.checkpoint.read_model (learn.models.load) |
+| models/{task}/{variant}/seed{k}/loss.csv | save_loss_curve         | (people, pandas)           |
+| metrics/{task}/{variant}.json         | learn.checkpoint.save_model_metrics | learn.checkpoint.load_model_metrics |
 | tables/*.csv, *.md, *.tex             | save_table, save_table_tex | (people, pandas)           |
 
 End products in the formats of other tools have their writers beside the format:
@@ -47,7 +48,6 @@ import operator
 import zipfile
 import zlib
 from dataclasses import dataclass
-from io import BytesIO
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -88,7 +88,7 @@ def regular_file(path: str | Path, expected: str) -> Path:
     raise ArtifactError(path, "file", expected, found)
 
 
-def _check_keys(path, kind: str, keys: tuple[str, ...], found: dict, expect: dict) -> dict[str, str]:
+def check_keys(path, kind: str, keys: tuple[str, ...], found: dict, expect: dict) -> dict[str, str]:
     if found.get("artifact") != kind:
         raise ArtifactError(path, "artifact", f"a {kind} artifact", repr(found.get("artifact", "no xdmap record")))
     for key in keys:
@@ -168,7 +168,7 @@ class TableArtifact:
             schema = pq.read_schema(path)
         except (pa.ArrowException, OSError) as err:
             raise ArtifactError(path, "file", f"a Parquet {self.kind} table", str(err)) from err
-        return _check_keys(path, self.kind, self.keys, _parquet_record(schema, path), expect)
+        return check_keys(path, self.kind, self.keys, _parquet_record(schema, path), expect)
 
     def load(self, path: str | Path, **expect: str) -> pd.DataFrame:
         """The table, checked: its kind, ``expect``-ed keys, every column and its type."""
@@ -182,7 +182,7 @@ class TableArtifact:
         except (pa.ArrowException, OSError) as err:  # a page whose CRC does not match: a flipped bit
             raise ArtifactError(path, "file", f"a Parquet {self.kind} table (every page's checksum intact)",
                                 str(err)) from err
-        keys = _check_keys(path, self.kind, self.keys, _parquet_record(arrow.schema, path), expect)
+        keys = check_keys(path, self.kind, self.keys, _parquet_record(arrow.schema, path), expect)
         for name, typ in self.columns:
             if name not in arrow.schema.names:
                 raise ArtifactError(path, name, f"a column of type {typ}", "no such column")
@@ -425,7 +425,7 @@ class RecordArtifact:
     def load_keyed(self, path: str | Path, **expect: str) -> tuple[dict[str, str], dict]:
         """(the keys the file records, the record without them)."""
         data = self._read(path)
-        keys = _check_keys(path, self.kind, self.keys, data, expect)
+        keys = check_keys(path, self.kind, self.keys, data, expect)
         missing = [f for f in self.fields if f not in data]
         if missing:
             raise ArtifactError(path, missing[0], f"the {self.kind} fields {list(self.fields)}", "missing")
@@ -610,7 +610,7 @@ def _open_frames(path: str | Path, kind: str, keys: tuple[str, ...], expect: dic
         identity = json.loads(str(record.reshape(-1)[0])) if record is not None else {}
     except (*_UNREADABLE, IndexError) as err:
         raise ArtifactError(path, "file", f"a readable NPZ {kind} archive", repr(err)) from err
-    keyed = _check_keys(path, kind, keys, identity, expect)
+    keyed = check_keys(path, kind, keys, identity, expect)
     shape = identity.get("image_shape")
     if not (isinstance(shape, list) and len(shape) == 2 and all(isinstance(v, int) and v > 0 for v in shape)):
         raise ArtifactError(path, "image_shape", "[rows, columns] of positive integers", repr(shape))
@@ -901,89 +901,10 @@ def save_table_tex(table: pd.DataFrame, tex: str | Path, digits: int = 2, captio
         tmp.write_text(tables.latex(table, digits, caption))
 
 
-# ------------------------------------------------------------------------------ models and metrics
-
-def save_model(path: str | Path, model, task: str, variant: str, seed: int, section: dict) -> None:
-    """A trained model (model.pt): its identity, the model config section it was built from, the
-    input normalisation, and the weights. torch.save, written atomically."""
-    import torch
-
-    record = {"artifact": "model", "task": task, "variant": variant, "seed": int(seed), "model": section,
-              "normalisation": model.norm.to_dict(), "state_dict": model.net.state_dict()}
-    # through a buffer: torch.save names the archive's root folder after the file, here a random
-    # temporary name, and two runs would differ in those bytes alone
-    buffer = BytesIO()
-    torch.save(record, buffer)
-    with io.atomic_path(path) as tmp:
-        tmp.write_bytes(buffer.getvalue())
-
-
-def load_torch(path: str | Path, device: str, what: str):
-    """A torch file of tensors and plain containers, read with ``weights_only=True``: a pickle that
-    would build any other object (and so run code, e.g. os.system) is refused, naming the file;
-    nothing in it runs. Model records and resume states need nothing else."""
-    import pickle
-
-    import torch
-
-    try:
-        return torch.load(path, map_location=device, weights_only=True)
-    except pickle.UnpicklingError as err:  # what weights_only refuses: a global outside its allow-list
-        raise ArtifactError(path, "file", f"{what} of tensors and plain containers only (read with "
-                            "torch.load(weights_only=True): a file that would build other objects can run code)",
-                            str(err).splitlines()[0][:300]) from err
-    except Exception as err:  # torch raises several kinds on a corrupt file
-        raise ArtifactError(path, "file", f"a readable torch file: {what}", f"{type(err).__name__}: {err}") from err
-
-
-def load_model(path: str | Path, device: str = "cpu", **expect: str):
-    """(identity {task, variant, seed}, the model in eval mode: xdmap.learn.models.RangeModel or PointModel)."""
-    import torch
-
-    from xdmap.learn.data import Normalisation
-    from xdmap.learn.models import build
-
-    regular_file(path, "a model checkpoint (model.pt)")
-    record = load_torch(path, device, "a model checkpoint (model.pt)")
-    if not isinstance(record, dict):
-        raise ArtifactError(path, "file", "a model record", type(record).__name__)
-    _check_keys(path, "model", ("task", "variant"), record, expect)
-    try:
-        model = build(record["task"], record["model"], Normalisation.from_dict(record["normalisation"]), device)
-        model.net.load_state_dict(record["state_dict"])
-    except (KeyError, RuntimeError, ValueError) as err:
-        raise ArtifactError(path, "state_dict", "weights of the model its config builds", str(err)[:300]) from err
-    model.net.eval()
-    return {"task": record["task"], "variant": record["variant"], "seed": record["seed"]}, model
-
+# ------------------------------------------------------------------------------ training curves
 
 def save_loss_curve(path: str | Path, history: list[dict]) -> None:
     """loss.csv: step, loss, lr per training step. The wall time stays in the job's log and
     benchmark: in a result file it would make two runs of one config differ."""
     with io.atomic_path(path) as tmp:
         pd.DataFrame(history, columns=["step", "loss", "lr"]).to_csv(tmp, index=False)
-
-
-_MODEL_METRICS = RecordArtifact("model_metrics", ("reference_variant", "counts", "summary"), keys=("task", "variant"))
-
-
-def save_model_metrics(path: str | Path, metrics, reference_variant: str) -> None:
-    """results/metrics/{task}/{variant}.json: per reference (truth, protocol), the per-frame
-    counts of every seed's model and the summary (xdmap.learn.experiments.ModelMetrics)."""
-    record = {"reference_variant": reference_variant,
-              "counts": {ref: [c.to_dict() for c in per_seed] for ref, per_seed in metrics.counts.items()},
-              "summary": metrics.summary}
-    _MODEL_METRICS.save(path, record, task=metrics.task, variant=metrics.variant)
-
-
-def load_model_metrics(path: str | Path, **expect: str):
-    """The ModelMetrics of one (task, variant) and the reference variant of its protocol scores."""
-    from xdmap.learn.experiments import ModelMetrics
-    from xdmap.metrics.scores import FrameCounts
-
-    keys, record = _MODEL_METRICS.load_keyed(path, **expect)
-    try:
-        counts = {ref: [FrameCounts.from_dict(c) for c in per_seed] for ref, per_seed in record["counts"].items()}
-    except (KeyError, TypeError, ValueError) as err:
-        raise ArtifactError(path, "counts", "per-frame confusion (and panoptic) counts per seed", repr(err)) from err
-    return ModelMetrics(keys["task"], keys["variant"], counts, record["summary"]), record["reference_variant"]

@@ -11,11 +11,11 @@ import pandas as pd
 
 from xdmap import artifacts, figures, io
 from xdmap.drive import RawDrive
-from xdmap.learn import experiments, predictions
+from xdmap.learn import checkpoint, experiments, predictions
 from xdmap.learn.data import AugmentParams
 from xdmap.learn.diagnostics import PredictionDiagnostics, log_lines
 from xdmap.learn.experiments import ModelMetrics
-from xdmap.learn.models import InferenceParams, resolve_device
+from xdmap.learn.models import InferenceParams, load, resolve_device
 from xdmap.learn.run import SequenceData, evaluate_models, model_seed, train_model, training_diagnostics
 from xdmap.learn.train import TrainParams, loss_curve_figure
 from xdmap.metrics.scores import seed_summary
@@ -62,7 +62,7 @@ def train_job(task: str, variant: str, seed_index: int, training: dict, master_s
                                  "sequences": [s.labels.sequence for s in seqs]})
     artifacts.save_loss_curve(out["curve_csv"], trained.history)
     figures.save(loss_curve_figure(trained.history, f"{task} {variant} seed {seed_index}"), out["curve_png"])
-    artifacts.save_model(out["model"], trained.model, task, variant, seed_index, section["model"])
+    checkpoint.save_model(out["model"], trained.model, task, variant, seed_index, section["model"])
     state.unlink(missing_ok=True)
 
 
@@ -78,7 +78,7 @@ def evaluate_job(task: str, variant: str, training: dict, panoptic_min_points: i
 
     torch.set_num_threads(training["threads"])
     inference = InferenceParams.from_config(training["inference"])
-    loaded = [artifacts.load_model(p, device, task=task, variant=variant) for p in models]
+    loaded = [load(p, device, task=task, variant=variant) for p in models]
     seqs = load_sequences(inputs, reference_labels, splits, drives, poses, training["reference_variant"])
     seeds = [ident["seed"] for ident, _ in loaded]
     test_diag = [PredictionDiagnostics(inference.score_threshold) for _ in loaded]
@@ -105,7 +105,7 @@ def evaluate_job(task: str, variant: str, training: dict, panoptic_min_points: i
     for ref, s in summary.items():
         log.info("%s %s vs %s: %s", task, variant, ref,
                  {k: round(x["mean"], 2) for k, x in s.items() if k in ("mIoU", "PQ_th")})
-    artifacts.save_model_metrics(metrics_out, ModelMetrics(task, variant, counts, summary),
+    checkpoint.save_model_metrics(metrics_out, ModelMetrics(task, variant, counts, summary),
                                  training["reference_variant"])
 
 
@@ -114,7 +114,7 @@ def tables_job(metric_paths: list, training: dict, out: dict[str, str]) -> None:
     metrics: dict[tuple[str, str], ModelMetrics] = {}
     reference_variant = None
     for path in metric_paths:
-        m, reference_variant = artifacts.load_model_metrics(path)
+        m, reference_variant = checkpoint.load_model_metrics(path)
         if (m.task, m.variant) in metrics:
             raise ValueError(f"{path}: metrics of {m.task} {m.variant} twice")
         metrics[(m.task, m.variant)] = m

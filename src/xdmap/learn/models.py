@@ -11,10 +11,13 @@ loss on training samples, and predictions on one frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from xdmap import labels
+from xdmap.artifacts import ArtifactError
+from xdmap.learn import checkpoint
 from xdmap.learn.data import (INTENSITY, RANGE, X, Y, Z, AugmentParams, Normalisation, PointSample, RangeSample,
                               augment_points, augment_range, crop_range)
 from xdmap.learn.diagnostics import PredictionDiagnostics
@@ -187,8 +190,25 @@ class PointModel:
         return logits.argmax(dim=1).cpu().numpy().astype(np.uint8)
 
 
+BUILDERS = {
+    "semantic2d": lambda section, norm, device: RangeModel.build("semantic2d", section, norm, device),
+    "panoptic2d": lambda section, norm, device: RangeModel.build("panoptic2d", section, norm, device),
+    "semantic3d": lambda section, norm, device: PointModel.build(section, norm, device),
+}
+"""task -> the builder of its model from (model config section, normalisation, device)."""
+
+
 def build(task: str, section: dict, norm: Normalisation, device: str = "cpu"):
-    check_task(task)
-    if task in TASKS_2D:
-        return RangeModel.build(task, section, norm, device)
-    return PointModel.build(section, norm, device)
+    """A fresh model of ``task`` (weights initialised from torch's current seed)."""
+    return BUILDERS[check_task(task)](section, norm, device)
+
+
+def load(path: str | Path, device: str = "cpu", **expect: str) -> tuple[dict, "RangeModel | PointModel"]:
+    """(identity {task, variant, seed}, the model in eval mode) of a model.pt: the checkpoint's
+    record, the model built from its config section, then its weights loaded."""
+    record = checkpoint.read_model(path, device, **expect)
+    try:
+        model = build(record.task, record.section, record.normalisation, device)
+    except (KeyError, TypeError, ValueError) as err:
+        raise ArtifactError(path, "model", f"a model section that builds a {record.task} model", repr(err)[:300]) from err
+    return record.identity, checkpoint.load_weights(path, model, record)

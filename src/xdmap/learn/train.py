@@ -21,7 +21,8 @@ from typing import Callable
 
 import numpy as np
 
-from xdmap import artifacts, io, seeding
+from xdmap import io, seeding
+from xdmap.learn import checkpoint
 
 log = logging.getLogger(__name__)
 
@@ -97,7 +98,7 @@ def fit(model, groups: list[dict], batch_loss: Callable[[int], "object"], params
     opt = torch.optim.AdamW(groups, lr=params.lr, weight_decay=params.weight_decay)
     base = [g["lr"] for g in opt.param_groups]
     start, history = 0, []
-    saved = artifacts.load_torch(state, device, "a training resume state (resume.pt)") if state.is_file() else None
+    saved = checkpoint.load_torch(state, device, "a training resume state (resume.pt)") if state.is_file() else None
     mine = {"steps": params.steps, "seed": seed, "fingerprint": fingerprint}
     if saved is not None and {k: saved.get(k) for k in mine} != mine:
         log.warning("%s: resume state of another run (steps %s, seed %s, fingerprint %s; this run %s): starting over",

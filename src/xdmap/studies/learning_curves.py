@@ -191,12 +191,13 @@ def _trained_steps(path: str, task: str, variant: str) -> int:
 def table_job(metric_paths: list[str], train_configs: list[str], order: tuple[str, ...], out: dict[str, str]) -> None:
     """Rule learning_curves: the table (one row per point), the ordering per budget and the figure."""
     from xdmap import artifacts, figures
+    from xdmap.learn import checkpoint
 
     if len(metric_paths) != len(train_configs):
         raise ValueError(f"learning curves: {len(metric_paths)} metrics for {len(train_configs)} model configs")
     points = []
     for path, cfg_path in zip(metric_paths, train_configs):
-        m, _ = artifacts.load_model_metrics(path)
+        m, _ = checkpoint.load_model_metrics(path)
         steps = _trained_steps(cfg_path, m.task, m.variant)
         budget = Path(path).name.removesuffix(".json")
         points.append({"task": m.task, "variant": m.variant, "budget": budget, "steps": steps,
