@@ -20,16 +20,20 @@ SRC = REPO / "src"
 
 
 def _module_imports() -> dict[str, set[str]]:
-    """xdmap module -> the xdmap modules it imports when it is imported (module level, not
-    TYPE_CHECKING blocks, not function bodies). ``from pkg import sub`` of a submodule needs
-    the submodule; of a name, the module that defines it."""
+    """xdmap module -> the xdmap modules it imports, at module level or inside a function (a
+    deferred import still needs its module: a circle through one is a circle), outside
+    TYPE_CHECKING blocks. ``from pkg import sub`` of a submodule needs the submodule; of a name,
+    the module that defines it. Third-party imports are not followed."""
     paths = {".".join(p.relative_to(SRC).with_suffix("").parts).removesuffix(".__init__"): p
              for p in (SRC / "xdmap").rglob("*.py")}
     graph = {}
     for name, path in paths.items():
+        tree = ast.parse(path.read_text())
+        typing_only = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If)
+                       and "TYPE_CHECKING" in ast.unparse(node.test) for n in ast.walk(node)}
         found = set()
-        for node in ast.parse(path.read_text()).body:
-            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+        for node in ast.walk(tree):
+            if id(node) in typing_only:
                 continue
             if isinstance(node, ast.ImportFrom):
                 assert not node.level, f"{name}: relative import"
@@ -70,6 +74,43 @@ def test_no_import_cycle_anywhere_in_the_package():
     graph = _module_imports()
     assert "xdmap.detect.base" in graph and "xdmap.artifacts" in graph["xdmap.detect.base"]
     assert _cycle(graph) is None, " -> ".join(_cycle(graph))
+
+
+def test_the_import_graph_reads_imports_inside_functions():
+    graph = _module_imports()
+    assert "xdmap.learn.jobs" in graph["xdmap.studies.learning_curves"]  # imported inside train_point
+
+
+# Every package (or top-level module) of xdmap on a floor; an import may go down or sideways,
+# never up. Floors: the base (no xdmap import beyond it), the data (raw drives, result
+# artifacts), the results layout the DAG targets, the stages in pipeline order, the models,
+# what sits on all of them.
+LAYERS = {
+    "xdmap": 0, "io": 0, "labels": 0, "logs": 0, "seeding": 0, "parallel": 0, "tables": 0, "variants": 0,
+    "geometry": 0,
+    "formats": 1, "metrics": 1, "config": 1, "motion": 1,
+    "drive": 2, "artifacts": 2,
+    "workflow": 3,
+    "sim": 4, "detect": 5, "poses": 5, "split": 5, "mapping": 6, "render": 7, "figures": 7,
+    "learn": 8, "studies": 9, "browser": 9, "resources": 10,
+}
+UPWARD = {("xdmap.artifacts", "xdmap.sim.city")}
+"""The imports that go up a floor today (issue 27: the city's codec moves onto City). It may only
+shrink: a new upward import fails the test, and one that is gone must leave this list."""
+
+
+def _floor(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def test_every_import_goes_down_or_sideways_on_the_layer_map():
+    graph = _module_imports()
+    unplaced = sorted({_floor(m) for m in graph} - set(LAYERS))
+    assert not unplaced, f"place these in LAYERS: {unplaced}"
+    upward = {(a, b) for a, deps in graph.items() for b in deps if LAYERS[_floor(b)] > LAYERS[_floor(a)]}
+    assert upward - UPWARD == set(), f"imports that go up a floor: {sorted(upward - UPWARD)}"
+    assert UPWARD - upward == set(), f"gone, so remove from UPWARD: {sorted(UPWARD - upward)}"
 
 
 def test_the_cycle_finder_finds_a_cycle():
