@@ -23,7 +23,7 @@ from xdmap.metrics.semantic import ConfusionMatrix
 from xdmap.render.quality import quality_row
 from xdmap.studies.resolution import TIMED_STEPS, TIMING, Lidar, ResolutionStudy, sensors_at, split_inputs
 from xdmap.studies.resolution_table import (QUALITY, default_training, study_figure, study_tables, summarise)
-from xdmap.workflow import TASKS
+from xdmap.variants import TASKS
 
 CLASSES = [labels.class_name(c) for c in labels.OBJECT_CLASSES]
 

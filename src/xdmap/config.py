@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 
 from xdmap.geometry import polygons
-from xdmap.variants import Variant
+from xdmap.variants import TASKS, Variant
 
 KITTI360_RATE_HZ = 10.0
 """KITTI-360's scan rate (xdmap.drive.kitti360.FRAME_RATE_HZ; a test keeps them equal)."""
@@ -174,7 +174,7 @@ def _check_sources(config: dict, given: dict[str, set], source: str) -> None:
         raise ConfigError(f"{source}: sensors.frame_rate_hz: expected {KITTI360_RATE_HZ:g}, KITTI-360's rate "
                           f"(sequences {names} are imported; the label variants' rates are fractions of it), "
                           f"found {config['sensors']['frame_rate_hz']:g}")
-    for task in ("semantic2d", "panoptic2d", "semantic3d"):
+    for task in TASKS:
         if config["training"][task]["variants"]:
             raise ConfigError(f"{source}: training.{task}.variants: models are evaluated against per-point truth, "
                               f"which the imported sequences ({names}) lack (expected [] in a config with "
@@ -307,7 +307,7 @@ def _check_test_areas_on_the_grid(config: dict, source: str) -> None:
             raise ConfigError(f"{source}: split.test_areas.{k}.polygon: lies outside city '{area['city']}': its nearest "
                               f"road is {gap:.0f} m away (expected an area within {slack[area['city']]:.0f} m of a road; "
                               f"the city's junctions span x 0 to {span[0]:g} m, y 0 to {span[1]:g} m)")
-    trained = any(config["training"][t]["variants"] for t in ("semantic2d", "panoptic2d", "semantic3d"))
+    trained = any(config["training"][t]["variants"] for t in TASKS)
     if not trained or any(s["source"] != "simulated" for s in config["sequences"].values()):
         return
     has_test = has_train = False
@@ -332,7 +332,7 @@ def _check_training(config: dict, source: str) -> None:
     """Training variants must be rendered; the protocol's reference must be too when anything trains."""
     training, rendered = config["training"], config["labels"]["variants"]
     trained = False
-    for task in ("semantic2d", "panoptic2d", "semantic3d"):
+    for task in TASKS:
         variants = training[task]["variants"]
         trained |= bool(variants)
         missing = [v for v in variants if v not in rendered]
@@ -341,7 +341,7 @@ def _check_training(config: dict, source: str) -> None:
                               "(expected variants that are rendered)")
         if len(set(variants)) != len(variants):
             raise ConfigError(f"{source}: training.{task}.variants: a variant is listed twice ({variants})")
-    every = {v for task in ("semantic2d", "panoptic2d", "semantic3d") for v in training[task]["variants"]}
+    every = {v for task in TASKS for v in training[task]["variants"]}
     for k, name in enumerate(training["seed_variants"]):
         if trained and name not in every:
             raise ConfigError(f"{source}: training.seed_variants.{k}: '{name}' is not trained by any task, so its "

@@ -11,6 +11,8 @@ import re
 from dataclasses import dataclass
 
 METHODS = ("xdmap", "b1", "b2")
+TASKS = ("semantic2d", "panoptic2d", "semantic3d")
+"""The models' tasks, the other axis of the experiment matrix: each trains on label variants."""
 _NAME = re.compile(r"^(xdmap|b1|b2)_r(\d+)_f(\d+(?:p\d+)?)_(mc|nomc)$")
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from xdmap.config import imported_sequences  # noqa: F401 (the workflow's name for it too)
+from xdmap.variants import TASKS
 
 FIGURE_VARIANTS = ("xdmap_r50_f10_mc", "b1_r50_f10_mc", "b2_r50_f10_mc")
 
@@ -161,7 +162,6 @@ def final_targets(config: dict) -> list[str]:
     return targets
 
 
-TASKS = ("semantic2d", "panoptic2d", "semantic3d")
 
 
 def model_seeds(config: dict, variant: str) -> int:

@@ -21,8 +21,8 @@ from xdmap.learn import checkpoint
 from xdmap.learn.data import (INTENSITY, RANGE, X, Y, Z, AugmentParams, Normalisation, PointSample, RangeSample,
                               augment_points, augment_range, crop_range)
 from xdmap.learn.diagnostics import PredictionDiagnostics
+from xdmap.variants import TASKS
 
-TASKS = ("semantic2d", "panoptic2d", "semantic3d")
 TASKS_2D = ("semantic2d", "panoptic2d")
 
 

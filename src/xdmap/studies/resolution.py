@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 from xdmap.artifacts import RecordArtifact
 from xdmap.config import ConfigError, load_schema
-from xdmap.workflow import TASKS
+from xdmap.variants import TASKS
 
 _LIDAR_NAME = re.compile(r"(\d+)x(\d+)")
 

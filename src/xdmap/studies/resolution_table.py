@@ -33,7 +33,7 @@ from xdmap.render.breakdown import distance_table
 from xdmap.render.quality import quality_row
 from xdmap.split import TRAIN
 from xdmap.studies.resolution import SUMMARY, TIMED_STEPS, TIMING, TRAINING_COST, Lidar
-from xdmap.workflow import TASKS
+from xdmap.variants import TASKS
 
 QUALITY = ("2d", "2d_undilated", "2d_fov", "2d_fov_undilated", "2d_range", "3d", "3d_range")
 """The label-quality measures of the table (suffixes of quality_row's miou* and iou*_<class>)."""
