@@ -1,4 +1,4 @@
-"""Metrics on hand-computed cases (DESIGN section 7)."""
+"""Metrics on hand-computed cases (architecture section 7)."""
 
 from __future__ import annotations
 

@@ -30,13 +30,16 @@ def test_pyproject_reads_the_pins_from_envs():
     assert not re.search(r"^dependencies\s*=\s*\[", text, re.M)
 
 
-def test_readme_opens_with_the_two_commands_and_has_the_current_config_reference():
+def test_readme_opens_with_the_two_commands_and_docs_hold_the_current_config_reference():
     from xdmap.config import reference_markdown
 
     text = (REPO / "README.md").read_text()
     quick = text.split("## Quick start", 1)[1].split("```")[1]
     assert [l.split("#")[0].strip() for l in quick.strip().splitlines()[1:]] == ["make run", "make test"]
-    assert reference_markdown() in text, "README config reference is stale: regenerate with python -m xdmap.config"
+    assert reference_markdown() in (REPO / "docs" / "config.md").read_text(), (
+        "docs/config.md is stale: regenerate its table with python -m xdmap.config")
+    for linked in ("docs/config.md", "docs/architecture.md", "benchmarks/README.md"):
+        assert f"]({linked})" in text and (REPO / linked).is_file(), linked
 
 
 def test_readme_counts_the_reliability_battery():

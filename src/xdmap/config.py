@@ -381,7 +381,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
 
 
 def reference_markdown(schema: dict | None = None) -> str:
-    """The config reference (README) generated from the schema: key path, type, default, meaning."""
+    """The config reference (docs/config.md) generated from the schema: key path, type, default, meaning."""
     schema = load_schema() if schema is None else schema
     defs = schema.get("$defs", {})
     lines = ["| key | type | default | meaning |", "|---|---|---|---|"]

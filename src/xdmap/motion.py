@@ -1,4 +1,4 @@
-"""Motion compensation (deskewing) of rolling-shutter LiDAR scans (DESIGN section 5).
+"""Motion compensation (deskewing) of rolling-shutter LiDAR scans (architecture section 5).
 
 A raw point is measured in the LiDAR frame of its own firing time. Compensation moves it
 into the LiDAR frame of the scan's reference time (the trigger time):

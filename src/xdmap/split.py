@@ -1,4 +1,4 @@
-"""The geographic split (DESIGN section 6): train, test and buffer frames from test-area polygons.
+"""The geographic split (architecture section 6): train, test and buffer frames from test-area polygons.
 
 A frame whose reference position (its estimated pose) lies in a test area is test; one
 outside but within buffer_m of a test area of its city is buffer (unused); the rest is

@@ -1,4 +1,4 @@
-"""Variants: points of the experiment matrix (DESIGN section 7), with readable names.
+"""Variants: points of the experiment matrix (architecture section 7), with readable names.
 
 A name is ``{method}_r{range}_f{rate}_{mc|nomc}``: method xdmap, b1 or b2; element range tau
 in m; training sampling rate in Hz (a decimal point written as p: f0p5 = 0.5 Hz); motion

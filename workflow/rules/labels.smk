@@ -1,4 +1,4 @@
-# Stage 4: pseudo labels for every variant of the experiment matrix (DESIGN sections 5 and 7),
+# Stage 4: pseudo labels for every variant of the experiment matrix (architecture sections 5 and 7),
 # their quality against the truth, their exports, the label figures and the network inputs.
 
 

@@ -1,4 +1,4 @@
-# Stage 3: the semantic parametric map per city or per sequence (mapping.scope; DESIGN section 1,
+# Stage 3: the semantic parametric map per city or per sequence (mapping.scope; architecture section 1,
 # steps 3-4), its quality against the truth, the paper's Table 1 and the reprojection of the map
 # into the camera.
 

@@ -1,5 +1,5 @@
 # Stage 5: LiDAR models trained on each variant's labels, evaluated on the held-out test frames,
-# and the paper's Tables 2 and 3 with the claims (DESIGN sections 1, 2 and 7).
+# and the paper's Tables 2 and 3 with the claims (architecture sections 1, 2 and 7).
 
 
 rule train:

@@ -1,5 +1,5 @@
 # Stage 2: camera detections, estimated poses with their quality, and the geographic split
-# (DESIGN sections 2-6): split per sequence from its own poses, checked over all sequences.
+# (architecture sections 2-6): split per sequence from its own poses, checked over all sequences.
 # detect and estimate_poses take the drive's check (drive_summary.json) as an input, and every
 # later reader of a drive takes their outputs: nothing is made from a drive that failed it.
 

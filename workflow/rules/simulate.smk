@@ -1,4 +1,4 @@
-# Stage 1: the synthetic city and raw drives (DESIGN section 4), simulated or imported, checked
+# Stage 1: the synthetic city and raw drives (architecture section 4), simulated or imported, checked
 # against the contract.
 
 

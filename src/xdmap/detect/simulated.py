@@ -1,4 +1,4 @@
-"""A simulated instance-segmentation network for synthetic drives (DESIGN section 4).
+"""A simulated instance-segmentation network for synthetic drives (architecture section 4).
 
 It starts from the true camera instance ids and makes the errors a real network makes, at
 rates from the config:

@@ -1,4 +1,4 @@
-"""The raw-drive contract (DESIGN section 3): format, writer, reader and validator."""
+"""The raw-drive contract (architecture section 3): format, writer, reader and validator."""
 
 from xdmap.drive.format import DriveError, DriveMeta, Scan
 from xdmap.drive.reader import RawDrive

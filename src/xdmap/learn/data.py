@@ -1,4 +1,4 @@
-"""Training data of one variant (DESIGN section 7): the network inputs and the variant's labels on
+"""Training data of one variant (architecture section 7): the network inputs and the variant's labels on
 its training frames, the input normalisation, and the augmentations.
 
 - Training frames are the frames the variant's labels hold (its training frames at its sampling

@@ -1,5 +1,5 @@
 """The paper's Tables 2 and 3 from the models' metrics, beside its published values, and the
-claims table with a verdict per claim (DESIGN section 7).
+claims table with a verdict per claim (architecture section 7).
 
 Tables: the paper's rows exactly (shared/paper/table2_2d.csv and table3_3d.csv, shipped as
 package data in xdmap/paper/), each with our seed-averaged scores, the bootstrap interval of

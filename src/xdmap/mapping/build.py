@@ -1,4 +1,4 @@
-"""Build the semantic parametric map of one sequence (DESIGN section 1, steps 3-4).
+"""Build the semantic parametric map of one sequence (architecture section 1, steps 3-4).
 
     observations = per detection: gated LiDAR points and outline rays, world frame
     elements      = association of detections across frames (class-consistent, min count)

@@ -1,1 +1,1 @@
-"""Metrics shared by label quality and model evaluation (DESIGN section 7), implemented once."""
+"""Metrics shared by label quality and model evaluation (architecture section 7), implemented once."""

@@ -1,5 +1,5 @@
 """Model scores from per-frame counts, pooled over frames and averaged over training seeds, with
-a bootstrap confidence interval over the evaluated frames (DESIGN section 7).
+a bootstrap confidence interval over the evaluated frames (architecture section 7).
 
 Counts per evaluated frame (so that frames can be resampled):
   confusion [F,4,4] int64  reference x prediction (xdmap.metrics.semantic.ConfusionMatrix.counts)

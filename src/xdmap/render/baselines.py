@@ -1,4 +1,4 @@
-"""The single-shot baselines (DESIGN section 1), limited to the camera's field of view.
+"""The single-shot baselines (architecture section 1), limited to the camera's field of view.
 
 XD-B1 (shape preserving): each mask is lifted to one depth, the 30th percentile of the camera
 depths of the LiDAR points inside it, and its outline reprojected into the range image; a point

@@ -1,4 +1,4 @@
-"""Spherical projection of LiDAR points into a range image (DESIGN section 5, after RangeNet++).
+"""Spherical projection of LiDAR points into a range image (architecture section 5, after RangeNet++).
 
 - Column from azimuth (column 0 at the rear, clockwise, as the sensor fires), row from the
   nearest beam elevation; image size = (beams, columns per turn).

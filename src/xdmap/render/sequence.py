@@ -1,7 +1,7 @@
 """Render one variant's labels for one sequence (rule render_labels).
 
 Frames rendered: the sequence's training frames sampled at the variant's rate, plus every
-evaluated test frame (DESIGN section 6, :func:`xdmap.split.frames_used`). Per frame the scan
+evaluated test frame (architecture section 6, :func:`xdmap.split.frames_used`). Per frame the scan
 is deskewed to the trigger pose (motion compensation on) or used as measured (off), and
 labelled by XD-MAP (the map within the variant's range tau) or a baseline (the frame's
 detections, camera view only; the range does not apply to them). The result is an

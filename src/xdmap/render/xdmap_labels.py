@@ -1,4 +1,4 @@
-"""XD-MAP pseudo labels: the parametric map rendered into one LiDAR scan (DESIGN section 5,
+"""XD-MAP pseudo labels: the parametric map rendered into one LiDAR scan (architecture section 5,
 the paper's section 4.1), all around the car.
 
     elements  = map elements within tau (m) of the sensor: their centre's horizontal distance

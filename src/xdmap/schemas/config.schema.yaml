@@ -215,7 +215,7 @@ $defs:
     type: object
     additionalProperties: false
     required: [test_areas]
-    description: Geographic split (DESIGN section 6).
+    description: Geographic split (architecture section 6).
     properties:
       test_areas:
         type: array
@@ -245,7 +245,7 @@ $defs:
     type: object
     additionalProperties: false
     default: {}
-    description: The camera instance detector (DESIGN section 4) writing results/{seq}/detections.parquet.
+    description: The camera instance detector (architecture section 4) writing results/{seq}/detections.parquet.
     properties:
       kind: {type: string, enum: [simulated, mask2former, imported], default: simulated, description: "Which detector: simulated (synthetic drives; truth ids plus an error model), mask2former (a local transformers checkpoint) or imported (COCO panoptic PNG + JSON)."}
       simulated:
@@ -453,7 +453,7 @@ $defs:
     type: object
     additionalProperties: false
     default: {}
-    description: Pseudo labels (DESIGN section 5) for every variant of the experiment matrix.
+    description: Pseudo labels (architecture section 5) for every variant of the experiment matrix.
     properties:
       chunks:
         type: integer
@@ -483,7 +483,7 @@ $defs:
     type: object
     additionalProperties: false
     default: {}
-    description: LiDAR models trained on each variant's labels and evaluated on the evaluated test frames (DESIGN section 7).
+    description: LiDAR models trained on each variant's labels and evaluated on the evaluated test frames (architecture section 7).
     properties:
       device: {enum: [auto, cpu, cuda], default: auto, description: "Where models train and predict: auto (CUDA when torch finds it, else CPU), cpu, or cuda (an error without CUDA)."}
       threads: {type: integer, minimum: 1, maximum: 64, default: 1, description: "Torch threads per job (also the rule's threads). One per job, two jobs side by side, is fastest on 2 cores."}

@@ -1,1 +1,1 @@
-"""The synthetic city and its sensors (DESIGN section 4)."""
+"""The synthetic city and its sensors (architecture section 4)."""
