@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from xdmap import labels
-from xdmap.metrics.scores import PANOPTIC_SCORES, SEMANTIC_SCORES, FrameCounts, combination, scores
+from xdmap.metrics.scores import SEMANTIC_SCORES, FrameCounts, combination, scores
 from xdmap.variants import Variant
 
 METHOD = {"XD-B1": "b1", "XD-B2": "b2", "XD-MAP": "xdmap"}

@@ -7,7 +7,6 @@ import dataclasses
 import logging
 from pathlib import Path
 
-import pandas as pd
 
 from xdmap import artifacts, figures, io
 from xdmap.drive import RawDrive

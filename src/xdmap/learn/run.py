@@ -29,7 +29,7 @@ from xdmap import labels, seeding
 from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.learn import data
-from xdmap.learn.data import AugmentParams, Normalisation, PointSet, RangeSet, TrainingDataError
+from xdmap.learn.data import AugmentParams, PointSet, RangeSet, TrainingDataError
 from xdmap.learn.diagnostics import PredictionDiagnostics
 from xdmap.learn.models import TASKS_2D, InferenceParams, build, check_task
 from xdmap.learn.train import TrainParams, fit, step_rng
