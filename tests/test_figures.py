@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from xdmap import figures, io, labels
+from xdmap import figures, io, labels, plotting
 from xdmap.split import TestArea
 
 
@@ -22,16 +22,16 @@ def test_label_overlays_draw_each_variant_in_the_class_colours_over_the_range_im
     rng = np.full((8, 32), 12.0, np.float32)
     rng[:, 28:] = -1.0  # no return
     xdmap, b2 = _semantic(), np.where(np.arange(32) < 16, _semantic(), labels.IGNORE).astype(np.uint8)
-    fig = figures.label_overlays(rng, {"xdmap_r50_f10_mc": xdmap, "b2_r50_f10_mc": b2}, 7)
+    fig = plotting.label_overlays(rng, {"xdmap_r50_f10_mc": xdmap, "b2_r50_f10_mc": b2}, 7)
     assert len(fig.axes) == 3 and [ax.get_title() for ax in fig.axes[1:]] == ["xdmap_r50_f10_mc", "b2_r50_f10_mc"]
     for ax, sem in zip(fig.axes[1:], (xdmap, b2)):
         shown = np.asarray(ax.images[0].get_array())
         for c in (*labels.OBJECT_CLASSES, labels.IGNORE):
             if (sem == c).any():
-                assert np.allclose(shown[sem == c], figures.class_colour(c))
+                assert np.allclose(shown[sem == c], plotting.class_colour(c))
         background = sem == labels.BACKGROUND
         assert np.allclose(shown[background & (rng > 0)], 0.75) and np.allclose(shown[background & (rng < 0)], 0.25)
-    figures.save(fig, tmp_path / "overlay.png")
+    plotting.save(fig, tmp_path / "overlay.png")
     image = io.load_png(tmp_path / "overlay.png")[..., :3]
     for c in labels.OBJECT_CLASSES:
         assert (np.abs(image.astype(int) - labels.CLASSES[c][1]).max(axis=-1) <= 1).any()
@@ -64,4 +64,4 @@ def test_split_map_has_a_panel_per_city_with_each_split_in_its_colour():
 
 @pytest.mark.parametrize("label", labels.OBJECT_CLASSES)
 def test_class_colours_are_the_taxonomy_s(label):
-    assert np.allclose(figures.class_colour(label) * 255, labels.CLASSES[label][1])
+    assert np.allclose(plotting.class_colour(label) * 255, labels.CLASSES[label][1])

@@ -87,7 +87,7 @@ def test_the_import_graph_reads_imports_inside_functions():
 LAYERS = {
     "xdmap": 0, "io": 0, "labels": 0, "logs": 0, "seeding": 0, "parallel": 0, "tables": 0, "variants": 0,
     "geometry": 0,
-    "formats": 1, "metrics": 1, "config": 1, "motion": 1,
+    "formats": 1, "metrics": 1, "config": 1, "motion": 1, "plotting": 1,
     "drive": 2, "artifacts": 2,
     "workflow": 3,
     "sim": 4, "detect": 5, "poses": 5, "split": 5, "mapping": 6, "render": 7, "figures": 7,

@@ -778,8 +778,8 @@ def test_training_is_deterministic(run, tmp_path):
     paths = {k: [run / p for p in v] for k, v in targets.training_inputs(CI, variant).items()}
     out = {name: str(tmp_path / f"m.{name}") for name in ("model", "normalisation", "config", "curve_csv")}
     out["curve_png"] = str(tmp_path / "loss.png")
-    train_job(task, variant, 0, CI["training"], CI["seed"], paths["inputs"], paths["labels"], paths["splits"],
-              paths["drives"], paths["poses"], out)
+    train_job(task, variant, 0, training=CI["training"], master_seed=CI["seed"], inputs=paths["inputs"],
+              labels=paths["labels"], splits=paths["splits"], drives=paths["drives"], poses=paths["poses"], out=out)
     again = torch.load(out["model"], weights_only=False)["state_dict"]
     saved = torch.load(run / "results/models" / task / variant / "seed0/model.pt", weights_only=False)["state_dict"]
     assert again.keys() == saved.keys() and all(torch.equal(again[k], saved[k]) for k in saved)
@@ -801,8 +801,8 @@ def test_a_batch_larger_than_the_training_set_draws_with_replacement_and_says_so
     out = {name: str(tmp_path / f"m.{name}") for name in ("model", "normalisation", "config", "curve_csv")}
     out["curve_png"] = str(tmp_path / "loss.png")
     with caplog.at_level(logging.WARNING):
-        train_job(task, variant, 0, training, CI["seed"], paths["inputs"], paths["labels"], paths["splits"],
-                  paths["drives"], paths["poses"], out)
+        train_job(task, variant, 0, training=training, master_seed=CI["seed"], inputs=paths["inputs"],
+                  labels=paths["labels"], splits=paths["splits"], drives=paths["drives"], poses=paths["poses"], out=out)
     record = yaml.safe_load(Path(out["config"]).read_text())
     assert record["train"]["batch_size"] == 150 and record["training_frames"] < 150
     assert (f"batch 150 is larger than the {record['training_frames']} training frames: batches draw frames with "

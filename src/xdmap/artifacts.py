@@ -37,7 +37,7 @@ End products in the formats of other tools have their writers beside the format:
 ``{seq}/map.ply`` (xdmap.mapping.export.save_ply), ``exports/{variant}/{seq}/``
 (xdmap.render.export.export_labels; read back by xdmap.formats), ``predictions/{task}/{variant}/``
 (xdmap.learn.predictions; COCO panoptic and SemanticKITTI, read back by xdmap.formats),
-``figures/*.png`` (xdmap.figures.save).
+``figures/*.png`` (xdmap.plotting.save).
 """
 
 from __future__ import annotations

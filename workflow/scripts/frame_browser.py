@@ -6,5 +6,6 @@ from xdmap.browser.build import BrowserParams, build_from_files
 
 logs.to_file(snakemake.log[0])
 i = snakemake.input
-build_from_files(snakemake.output[0], i.drive, i.poses, i.split, i.map, i.labels, i.baselines,
-                 i.get("predictions"), snakemake.params.test_areas, BrowserParams.from_config(snakemake.params.browser))
+build_from_files(snakemake.output[0], drive=i.drive, poses=i.poses, split=i.split, map_table=i.map,
+                 labels_path=i.labels, baseline_paths=i.baselines, predictions=i.get("predictions"),
+                 test_areas=snakemake.params.test_areas, params=BrowserParams.from_config(snakemake.params.browser))

@@ -3,7 +3,7 @@
 
 import pandas as pd
 
-from xdmap import artifacts, figures, logs
+from xdmap import artifacts, figures, logs, plotting
 from xdmap.render.breakdown import distance_table, loss_table, object_table
 
 logs.to_file(snakemake.log[0])
@@ -13,4 +13,4 @@ by_distance, by_reason = distance_table(distance), loss_table(losses)
 artifacts.save_table(by_distance, snakemake.output.distance_csv, snakemake.output.distance_md, digits=1)
 artifacts.save_table(by_reason, snakemake.output.losses_csv, snakemake.output.losses_md, digits=1)
 artifacts.save_table(object_table(losses), snakemake.output.objects_csv, snakemake.output.objects_md, digits=0)
-figures.save(figures.label_breakdown(by_distance, by_reason), snakemake.output.figure)
+plotting.save(figures.label_breakdown(by_distance, by_reason), snakemake.output.figure)

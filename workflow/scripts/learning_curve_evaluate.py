@@ -6,5 +6,7 @@ from xdmap.learn.jobs import evaluate_job
 
 logs.to_file(snakemake.log[0])
 i, w = snakemake.input, snakemake.wildcards
-evaluate_job(w.task, w.variant, snakemake.params.training, snakemake.params.panoptic_min_points, i.models, i.inputs,
-             i.labels, i.splits, i.drives, i.poses, snakemake.output.metrics, snakemake.output.predictions)
+evaluate_job(w.task, w.variant, training=snakemake.params.training,
+             panoptic_min_points=snakemake.params.panoptic_min_points, models=i.models, inputs=i.inputs,
+             reference_labels=i.labels, splits=i.splits, drives=i.drives, poses=i.poses,
+             metrics_out=snakemake.output.metrics, predictions_out=snakemake.output.predictions)

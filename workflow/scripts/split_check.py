@@ -2,7 +2,7 @@
 object leak per range and rate, write the split table, and draw the split."""
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
-from xdmap import artifacts, figures, logs, split
+from xdmap import artifacts, figures, logs, plotting, split
 from xdmap.drive import RawDrive
 
 logs.to_file(snakemake.log[0])
@@ -16,5 +16,5 @@ rigs = artifacts.by_sequence((d.meta.sequence, d.meta.T_vehicle_lidar) for d in 
 leak = split.object_leak_of(splits, poses, maps, rigs, p.variants, p.frame_rate_hz, p.object_match_m)
 split.enforce_object_leak(leak, p.object_leak)
 artifacts.save_table(split.split_table(check, leak), snakemake.output.csv, snakemake.output.md)
-figures.save(figures.split_map(splits, split.areas_from_config(p.test_areas), p.buffer_m), snakemake.output.figure)
+plotting.save(figures.split_map(splits, split.areas_from_config(p.test_areas), p.buffer_m), snakemake.output.figure)
 artifacts.SPLIT_CHECK.save(snakemake.output.check, check)

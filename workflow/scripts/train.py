@@ -6,5 +6,6 @@ from xdmap.learn.jobs import train_job
 
 logs.to_file(snakemake.log[0])
 i, w = snakemake.input, snakemake.wildcards
-train_job(w.task, w.variant, int(w.seed), snakemake.params.training, snakemake.params.seed, i.inputs, i.labels,
-          i.splits, i.drives, i.poses, dict(snakemake.output.items()))
+train_job(w.task, w.variant, int(w.seed), training=snakemake.params.training, master_seed=snakemake.params.seed,
+          inputs=i.inputs, labels=i.labels, splits=i.splits, drives=i.drives, poses=i.poses,
+          out=dict(snakemake.output.items()))

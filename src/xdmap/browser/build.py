@@ -288,7 +288,7 @@ def build_browser(out: str | Path, drive: RawDrive, track: PoseTrack, rendered: 
     return summary
 
 
-def build_from_files(out: str | Path, drive: str | Path, poses: str | Path, split: str | Path, map_table: str | Path,
+def build_from_files(out: str | Path, *, drive: str | Path, poses: str | Path, split: str | Path, map_table: str | Path,
                      labels_path: str | Path, baseline_paths: list[str | Path], predictions: str | Path | None,
                      test_areas: list[dict], params: BrowserParams) -> dict:
     """:func:`build_browser` from the workflow's files: the variant's and the baselines' labels.npz

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from xdmap import figures, labels
+from xdmap import labels, plotting
 from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.learn import predictions
@@ -43,7 +43,7 @@ def prediction_figures(drive: RawDrive, track: PoseTrack, split, inputs: Network
             sem, _ = predictions.read_2d(predicted_2d[lab.variant], {frame})[frame]
             rows[f"trained on {lab.variant}: prediction"] = np.where(proj.valid, sem, labels.BACKGROUND)
     rows["truth"] = truth_image
-    panels = figures.label_overlays(np.where(proj.valid, proj.range, -1.0), rows, frame)
+    panels = plotting.label_overlays(np.where(proj.valid, proj.range, -1.0), rows, frame)
     layers = {"truth": truth["semantic"]}
     if predicted_3d is not None:
         layers["3D prediction (trained on XD-MAP)"] = predictions.read_3d(predicted_3d)[frame]
@@ -58,7 +58,7 @@ def bev(xyz: np.ndarray, layers: dict[str, np.ndarray], title: str, extent_m: fl
         ax = fig.add_subplot(1, len(layers), k + 1)
         obj = near & np.isin(sem, labels.OBJECT_CLASSES)
         ax.scatter(xyz[near & ~obj, 0], xyz[near & ~obj, 1], s=0.2, c=[[0.75, 0.75, 0.75]], linewidths=0)
-        ax.scatter(xyz[obj, 0], xyz[obj, 1], s=2.0, c=[figures.class_colour(int(c)) for c in sem[obj]], linewidths=0)
+        ax.scatter(xyz[obj, 0], xyz[obj, 1], s=2.0, c=[plotting.class_colour(int(c)) for c in sem[obj]], linewidths=0)
         ax.set_aspect("equal")
         ax.set_xlim(-extent_m, extent_m)
         ax.set_ylim(-extent_m, extent_m)

@@ -8,7 +8,7 @@ import logging
 from pathlib import Path
 
 
-from xdmap import artifacts, figures, io
+from xdmap import artifacts, io, plotting
 from xdmap.drive import RawDrive
 from xdmap.learn import checkpoint, experiments, predictions
 from xdmap.learn.data import AugmentParams
@@ -39,9 +39,10 @@ def load_sequences(inputs: list, labels: list, splits: list, drives: list | None
     return [SequenceData(ins[s], lab[s], spl[s], drv.get(s), trk.get(s)) for s in ins]
 
 
-def train_job(task: str, variant: str, seed_index: int, training: dict, master_seed: int, inputs: list,
+def train_job(task: str, variant: str, seed_index: int, *, training: dict, master_seed: int, inputs: list,
               labels: list, splits: list, drives: list, poses: list, out: dict[str, str]) -> None:
-    """Train the seed_index-th model of (task, variant); out: model, normalisation, config, curve_csv, curve_png."""
+    """Train the seed_index-th model of (task, variant); out: model, normalisation, config, curve_csv,
+    curve_png. Past the wildcards every argument is named, as the rule's inputs are."""
     v = Variant.parse(variant)
     section = training[task]
     train, augment = TrainParams.from_config(section), AugmentParams.from_config(training["augment"])
@@ -60,12 +61,12 @@ def train_job(task: str, variant: str, seed_index: int, training: dict, master_s
                                  "model": section["model"], "training_frames": trained.n_samples,
                                  "sequences": [s.labels.sequence for s in seqs]})
     artifacts.save_loss_curve(out["curve_csv"], trained.history)
-    figures.save(loss_curve_figure(trained.history, f"{task} {variant} seed {seed_index}"), out["curve_png"])
+    plotting.save(loss_curve_figure(trained.history, f"{task} {variant} seed {seed_index}"), out["curve_png"])
     checkpoint.save_model(out["model"], trained.model, task, variant, seed_index, section["model"])
     state.unlink(missing_ok=True)
 
 
-def evaluate_job(task: str, variant: str, training: dict, panoptic_min_points: int, models: list, inputs: list,
+def evaluate_job(task: str, variant: str, *, training: dict, panoptic_min_points: int, models: list, inputs: list,
                  reference_labels: list, splits: list, drives: list, poses: list, metrics_out: str,
                  predictions_out: str, own_labels: list | None = None) -> None:
     """Evaluate every seed's model of (task, variant) on the evaluated test frames. With
@@ -152,5 +153,5 @@ def prediction_figures_job(shown: list[str], prediction_dirs_2d: list[str], pred
     panels, bev = prediction_figures(drive, track, splits_by[seq], ins, pseudo,
                                      {v: str(Path(d) / "seed0" / seq) for v, d in dirs.items()},
                                      None if prediction_dir_3d is None else str(Path(prediction_dir_3d) / "seed0" / seq))
-    figures.save(panels, out["panels"])
-    figures.save(bev, out["bev"])
+    plotting.save(panels, out["panels"])
+    plotting.save(bev, out["bev"])

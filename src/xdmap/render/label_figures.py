@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from xdmap import figures
+from xdmap import figures, plotting
 from xdmap.artifacts import SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.motion import PoseTrack, scan_at_reference
@@ -53,6 +53,6 @@ def label_figures(drive: RawDrive, track: PoseTrack, variants: list[SequenceLabe
     sizes = figures.size_vs_distance(instance_sizes(xdmap, ranges))
     frame = overlay_frame(xdmap)
     if frame is None:
-        return figures.label_overlays(np.zeros((1, 1)), {}, -1), sizes
+        return plotting.label_overlays(np.zeros((1, 1)), {}, -1), sizes
     shown = {v.variant: v.semantic[v.index(frame)] for v in variants if frame in v.frames}
-    return figures.label_overlays(ranges[xdmap.index(frame)], shown, frame), sizes
+    return plotting.label_overlays(ranges[xdmap.index(frame)], shown, frame), sizes

@@ -170,8 +170,9 @@ def train_point(task: str, variant: str, budget: str, training: dict, master_see
     if factor == 1.0:
         raise ValueError(f"learning curve {task} {variant}: budget x1 is the main run's seed-0 model, not retrained")
     scaled = dict(training) | {task: budget_section(training[task], factor)}
-    train_job(task, variant, 0, scaled, master_seed, inputs["inputs"], inputs["labels"], inputs["splits"],
-              inputs["drives"], inputs["poses"], out)
+    train_job(task, variant, 0, training=scaled, master_seed=master_seed, inputs=inputs["inputs"],
+              labels=inputs["labels"], splits=inputs["splits"], drives=inputs["drives"], poses=inputs["poses"],
+              out=out)
 
 
 def _trained_steps(path: str, task: str, variant: str) -> int:
@@ -190,7 +191,7 @@ def _trained_steps(path: str, task: str, variant: str) -> int:
 
 def table_job(metric_paths: list[str], train_configs: list[str], order: tuple[str, ...], out: dict[str, str]) -> None:
     """Rule learning_curves: the table (one row per point), the ordering per budget and the figure."""
-    from xdmap import artifacts, figures
+    from xdmap import artifacts, plotting
     from xdmap.learn import checkpoint
 
     if len(metric_paths) != len(train_configs):
@@ -205,4 +206,4 @@ def table_job(metric_paths: list[str], train_configs: list[str], order: tuple[st
     table = curve_rows(points)
     artifacts.save_table(table, out["table_csv"], out["table_md"], digits=1)
     artifacts.save_table(ordering(table, order), out["ordering_csv"], out["ordering_md"], digits=1)
-    figures.save(figure(table), out["figure"])
+    plotting.save(figure(table), out["figure"])

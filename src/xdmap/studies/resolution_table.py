@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from xdmap import artifacts, figures, labels
+from xdmap import artifacts, labels, plotting
 from xdmap import workflow as targets
 from xdmap.artifacts import LabelQuality
 from xdmap.drive import RawDrive
@@ -175,4 +175,4 @@ def save_study(table: pd.DataFrame, by_distance: pd.DataFrame, order: list[str],
     """Write the tables (CSV and Markdown) and the figure; out: csv, md, distance_csv, distance_md, figure."""
     artifacts.save_table(table, out["csv"], out["md"], digits=2)
     artifacts.save_table(by_distance, out["distance_csv"], out["distance_md"], digits=1)
-    figures.save(study_figure(by_distance, order), out["figure"])
+    plotting.save(study_figure(by_distance, order), out["figure"])
