@@ -796,7 +796,7 @@ def test_a_batch_larger_than_the_training_set_draws_with_replacement_and_says_so
 
     task, variant = "semantic2d", "xdmap_r50_f10_mc"
     training = copy.deepcopy(CI["training"])
-    training[task]["train"].update(steps=1, batch_size=150)
+    training[task].update(steps=1, batch_size=150)
     paths = {k: [run / p for p in v] for k, v in targets.training_inputs(CI, variant).items()}
     out = {name: str(tmp_path / f"m.{name}") for name in ("model", "normalisation", "config", "curve_csv")}
     out["curve_png"] = str(tmp_path / "loss.png")

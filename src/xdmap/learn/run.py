@@ -98,7 +98,7 @@ def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], trai
              len(sequences), train.steps, train.batch_size, train.steps * train.batch_size / len(dataset))
     if train.batch_size > len(dataset):
         log.warning("%s: batch %d is larger than the %d training frames: batches draw frames with replacement, so "
-                    "every batch repeats frames (training.%s.train.batch_size)", task, train.batch_size, len(dataset), task)
+                    "every batch repeats frames (training.%s.batch_size)", task, train.batch_size, len(dataset), task)
     torch.manual_seed(seed)
     model = build(task, model_section, norm, device)
     log.info("%s: %d parameters", task, sum(p.numel() for p in model.net.parameters()))
