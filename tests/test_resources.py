@@ -124,3 +124,34 @@ def test_an_imported_sequence_is_sized_by_its_scans_in_the_download_and_kitti360
     time, memory = (lambda c: resources._sizes(c, "import_kitti360", "k360_00")[1]), \
         (lambda c: resources._sizes(c, "import_kitti360", "k360_00")[0])
     assert time(longer) == pytest.approx(time(config) * 5 / 3) and memory(longer) == memory(config) > 0
+
+
+def test_every_rule_belongs_to_one_stage_of_the_summary():
+    stages = [rule for rules in resources.STAGES.values() for rule in rules]
+    assert sorted(stages) == sorted(resources.SIZES) and len(stages) == len(set(stages))
+
+
+def test_the_run_summary_adds_up_each_stage_and_spans_it_from_start_to_end(tmp_path):
+    """Known answers: three jobs of two stages and one study job, their end times set."""
+    import os
+
+    header = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
+    jobs = {"train/semantic2d/a/seed0.tsv": (100.0, 80.0, 900.0, 1_000.0),  # s, cpu_time, max_rss, end
+            "train/semantic2d/b/seed0.tsv": (60.0, 50.0, 700.0, 1_030.0),
+            "detect/seq1.tsv": (30.0, 12.0, 200.0, 880.0),
+            "learning_curve_train/x.tsv": (6.0, 6.0, 100.0, 1_100.0)}
+    for name, (s, cpu, rss, end) in jobs.items():
+        path = tmp_path / "benchmarks" / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(header + f"{s}\t0:00:00\t{rss}\t0\t0\t0\t0\t0\t0\t{cpu}\n")
+        os.utime(path, (end, end))
+    table = resources.summary(tmp_path).set_index("stage")
+    assert list(table.index) == ["detection", "training", "studies", "total"]
+    assert table.loc["training", "jobs"] == 2 and table.loc["training", "cpu_min"] == pytest.approx(130 / 60)
+    assert table.loc["training", "job_min"] == pytest.approx(160 / 60)
+    assert table.loc["training", "span_min"] == pytest.approx((1_030 - 900) / 60)  # b ends last, a starts first
+    assert table.loc["training", "peak_mb"] == 900.0
+    assert table.loc["total", "span_min"] == pytest.approx((1_100 - 850) / 60) and table.loc["total", "jobs"] == 4
+    (tmp_path / "benchmarks" / "detect" / "seq1.tsv").write_text("s\n")
+    with pytest.raises(ValueError, match=r"seq1.tsv: field 'columns': expected a Snakemake benchmark row"):
+        resources.summary(tmp_path)

@@ -255,6 +255,56 @@ def measure_run(results: str | Path, label: str) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=COLUMNS)
 
 
+STAGES = {
+    "simulation": ("effective_config", "build_city", "simulate_frames", "simulate_drive", "import_kitti360",
+                   "check_drive", "plot_city"),
+    "detection": ("detect",),
+    "poses": ("odometry", "estimate_poses", "pose_quality", "pose_table"),
+    "split": ("split", "split_check"),
+    "maps": ("fit_map", "fit_city_map", "sequence_map", "map_quality", "map_table", "table1", "reproject",
+             "reprojection_table"),
+    "labels": ("render_labels", "render_labels_part", "join_labels", "label_quality", "label_table", "label_breakdown",
+               "label_breakdown_table", "label_figures", "export_labels", "network_inputs"),
+    "training": ("train",),
+    "evaluation": ("evaluate", "model_tables", "prediction_figures"),
+    "browser": ("frame_browser",),
+}
+"""The stages of a run in pipeline order, each with its rules (every rule of :data:`SIZES`); the
+studies' rules count as one stage of their own."""
+STAGE_OF = {rule: stage for stage, rules in STAGES.items() for rule in rules}
+
+
+def summary(results: str | Path) -> pd.DataFrame:
+    """Per stage of a run (:data:`STAGES`, then ``studies``), from every benchmark file under
+    RESULTS/benchmarks: its jobs, their CPU time and wall time summed (minutes), the stage's span
+    from its first job's start to its last job's end (a job ends when its benchmark file is
+    written and starts its wall time before), and the largest peak RSS (MB); then a row
+    ``total`` whose span is the run's. A stage's span includes the other stages beside it."""
+    rows = []
+    for path in sorted((Path(results) / "benchmarks").rglob("*.tsv")):
+        rule = path.relative_to(Path(results) / "benchmarks").parts[0].removesuffix(".tsv")
+        bench = pd.read_csv(path, sep="\t")
+        if bench.empty or not {"s", "cpu_time", "max_rss"} <= set(bench.columns):
+            raise ValueError(f"{path}: field 'columns': expected a Snakemake benchmark row with s, cpu_time and "
+                             f"max_rss, found {list(bench.columns)}")
+        end = path.stat().st_mtime
+        last = bench.iloc[-1]
+        rows.append({"stage": STAGE_OF.get(rule, "studies"), "s": float(last["s"]), "cpu": float(last["cpu_time"]),
+                     "rss": float(last["max_rss"]), "start": end - float(last["s"]), "end": end})
+    if not rows:
+        raise ValueError(f"{results}: no benchmark file under benchmarks/ (expected a run's results folder)")
+    jobs = pd.DataFrame(rows)
+    order = [s for s in [*STAGES, "studies"] if s in set(jobs["stage"])]
+
+    def line(name: str, part: pd.DataFrame) -> dict:
+        return {"stage": name, "jobs": len(part), "cpu_min": part["cpu"].sum() / 60.0,
+                "job_min": part["s"].sum() / 60.0, "span_min": (part["end"].max() - part["start"].min()) / 60.0,
+                "peak_mb": part["rss"].max()}
+
+    table = [line(stage, jobs[jobs["stage"] == stage]) for stage in order] + [line("total", jobs)]
+    return pd.DataFrame(table)
+
+
 def plan(config: dict) -> pd.DataFrame:
     """Per rule, the largest mem_mb and runtime any of its jobs gets under ``config``."""
     rows = []
@@ -267,7 +317,8 @@ def plan(config: dict) -> pd.DataFrame:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m xdmap.resources measure RESULTS LABEL`` prints a run's measured jobs as CSV rows;
-    ``python -m xdmap.resources plan CONFIG`` prints what each rule gets under a config."""
+    ``python -m xdmap.resources plan CONFIG`` prints what each rule gets under a config;
+    ``python -m xdmap.resources summary RESULTS`` prints a run's time per stage."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     m = sub.add_parser("measure")
@@ -275,9 +326,13 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("label")
     p = sub.add_parser("plan")
     p.add_argument("config", type=Path)
+    t = sub.add_parser("summary")
+    t.add_argument("results", type=Path)
     args = parser.parse_args(argv)
     if args.command == "measure":
         print(measure_run(args.results, args.label).to_csv(index=False, header=False, float_format="%.3f"), end="")
+    elif args.command == "summary":
+        print(summary(args.results).to_string(index=False, float_format=lambda x: f"{x:.1f}"))
     else:
         from xdmap.config import load_config
         print(plan(load_config(args.config)).to_string(index=False))
