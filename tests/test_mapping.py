@@ -437,3 +437,24 @@ def test_an_empty_city_map_stops_the_run_unless_the_config_accepts_it(ci_drive, 
     with caplog.at_level(logging.WARNING):
         table, _ = city_map(sources, MapParams(allow_empty=True))
     assert len(table) == 0 and "ci_a: the map has no element (mapping.allow_empty)" in caplog.text
+
+
+@pytest.mark.parametrize("detected, visible, chance", [
+    (3, 9, 0.00836), (3, 10, 0.01150), (2, 10, 0.08614), (10, 50, 1.586e-4), (7, 5, 7.8125e-10), (0, 12, 1.0)])
+def test_the_look_alike_chance_is_the_binomial_tail_of_the_detections(detected, visible, chance):
+    """P(X >= k) for X ~ Binomial(n, 0.05) (n <= 10 worked by hand): (3, 9) keeps at alpha 0.01, (3, 10) not,
+    so three detections need at most 9 frames that could see the element, while a fixed 20 % rate
+    would keep them in up to 15; and 10 of 50 (20 %) is far beyond chance. More detections than
+    frames that could see (occlusion judged wrong) count as seen in every one."""
+    from xdmap.mapping.build import look_alike_chance
+
+    assert look_alike_chance(detected, visible, 0.05) == pytest.approx(chance, rel=2e-3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 80), st.floats(0.01, 0.3))
+def test_the_look_alike_chance_falls_with_detections_and_rises_with_frames(k, n, rate):
+    from xdmap.mapping.build import look_alike_chance
+
+    assert look_alike_chance(k + 1, n, rate) <= look_alike_chance(k, n, rate) + 1e-12
+    assert look_alike_chance(k, n + 1, rate) >= look_alike_chance(k, n, rate) - 1e-12

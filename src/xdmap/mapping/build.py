@@ -49,7 +49,8 @@ class MapParams:
     min_ray_baseline_deg: float = 3.0
     max_ray_sigma_m: float = 0.03
     min_views: int = 2
-    min_detection_rate: float = 0.2
+    look_alike_rate: float = 0.05
+    look_alike_alpha: float = 0.01
     visibility: VisibilityParams = VisibilityParams()
     facing: FacingParams = FacingParams()
     allow_empty: bool = False
@@ -61,7 +62,8 @@ class MapParams:
 
         return MapParams(part(GateParams, "gate"), part(AssociationParams, "association"), part(FitParams, "fit"),
                          section["min_points"], section["min_ray_baseline_deg"], section["max_ray_sigma_m"],
-                         section["min_views"], section["min_detection_rate"], part(VisibilityParams, "visibility"),
+                         section["min_views"], section["look_alike_rate"], section["look_alike_alpha"],
+                         part(VisibilityParams, "visibility"),
                          part(FacingParams, "facing"), section["allow_empty"])
 
 
@@ -163,6 +165,18 @@ def element_size(fit: Fit) -> float:
     return fit.params["radius"] if fit.shape == "cylinder" else fit.params["width"] / 2
 
 
+def look_alike_chance(detected: int, visible: int, rate: float) -> float:
+    """The chance that a look-alike, detected in each frame that could see it with probability
+    ``rate`` (the detector's false-positive rate on look-alikes), is detected in at least
+    ``detected`` of ``visible`` frames: the one-sided binomial tail P(X >= detected). An element is
+    kept when this is at most mapping.look_alike_alpha: with few frames that takes a high share of
+    detections, with many a lower one."""
+    from scipy.stats import binom
+
+    visible = max(int(visible), int(detected))  # detected frames could see it, whatever occlusion said
+    return float(binom.sf(int(detected) - 1, visible, rate)) if detected > 0 else 1.0
+
+
 def detection_rates(fits: list[Fit], members: list[list[Observation]], visibility: Visibility) -> list[tuple[int, int]]:
     """Per element, (frames with a detection, frames whose camera could see it no farther than
     the 75th percentile of its detection distances): a real object is detected in most of the
@@ -222,9 +236,11 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     rates = detection_rates([f[3] for f in fitted], [f[1] for f in fitted], Visibility(drive, track, params.visibility))
     rows, cameras = [], {}
     for (candidate, members, ev, fit, costs), (detected, visible) in zip(fitted, rates):
-        if detected < params.min_detection_rate * visible:
+        chance = look_alike_chance(detected, visible, params.look_alike_rate)
+        if chance > params.look_alike_alpha:
             rejected.append(_reject(candidate, members, f"detected in {detected} of {visible} frames that could see it "
-                                                        f"(rate < {params.min_detection_rate})"))
+                                                        f"(a look-alike would be, at rate {params.look_alike_rate:g}, "
+                                                        f"with chance {chance:.3g} > {params.look_alike_alpha:g})"))
             continue
         element = len(rows) + 1
         rows.append(_row(element, members[0].label, fit, members, ev, costs))

@@ -405,7 +405,8 @@ $defs:
       min_ray_baseline_deg: {type: number, exclusiveMinimum: 0, default: 3.0, description: "A ray-only element needs two views whose lines of sight to it differ by this angle (deg, parallax)."}
       max_ray_sigma_m: {type: number, exclusiveMinimum: 0, default: 0.03, description: "A ray-only fit whose 1-sigma of x or y exceeds this is rejected: not determined (m)."}
       min_views: {type: integer, minimum: 1, default: 2, description: Elements seen in fewer frames are rejected (degenerate).}
-      min_detection_rate: {type: number, minimum: 0, maximum: 1, default: 0.2, description: Elements detected in fewer of the frames that could see them are rejected (look-alikes).}
+      look_alike_rate: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05, description: "The detector's chance of detecting a look-alike (tree trunk, bollard) in a frame that could see it: the null hypothesis of the look-alike test (the simulated detector's detector.simulated.false_positive_rate; measure it for a real one)."}
+      look_alike_alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.01, description: "An element is kept when a look-alike would be detected in as many of the frames that could see it with at most this chance (one-sided binomial test of its k detections in n frames); else it is rejected as a look-alike."}
       visibility:
         type: object
         additionalProperties: false
