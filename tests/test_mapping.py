@@ -458,3 +458,13 @@ def test_the_look_alike_chance_falls_with_detections_and_rises_with_frames(k, n,
 
     assert look_alike_chance(k + 1, n, rate) <= look_alike_chance(k, n, rate) + 1e-12
     assert look_alike_chance(k, n + 1, rate) >= look_alike_chance(k, n, rate) - 1e-12
+
+
+def test_the_look_alike_test_is_the_rate_by_default_or_the_binomial_tail():
+    from xdmap.mapping.build import looks_alike
+
+    rate, binomial = MapParams(), MapParams(look_alike_test="binomial")
+    assert looks_alike(3, 15, rate) == "" and looks_alike(3, 16, rate) == "rate < 0.2"
+    assert looks_alike(3, 9, binomial) == "" and looks_alike(3, 10, binomial).startswith(
+        "a look-alike would be, at rate 0.05, with chance 0.0115 > 0.01")
+    assert looks_alike(10, 60, rate) and not looks_alike(10, 60, binomial)  # 17 %: rare for a look-alike

@@ -49,6 +49,8 @@ class MapParams:
     min_ray_baseline_deg: float = 3.0
     max_ray_sigma_m: float = 0.03
     min_views: int = 2
+    min_detection_rate: float = 0.2
+    look_alike_test: str = "rate"
     look_alike_rate: float = 0.05
     look_alike_alpha: float = 0.01
     visibility: VisibilityParams = VisibilityParams()
@@ -62,8 +64,8 @@ class MapParams:
 
         return MapParams(part(GateParams, "gate"), part(AssociationParams, "association"), part(FitParams, "fit"),
                          section["min_points"], section["min_ray_baseline_deg"], section["max_ray_sigma_m"],
-                         section["min_views"], section["look_alike_rate"], section["look_alike_alpha"],
-                         part(VisibilityParams, "visibility"),
+                         section["min_views"], section["min_detection_rate"], section["look_alike_test"],
+                         section["look_alike_rate"], section["look_alike_alpha"], part(VisibilityParams, "visibility"),
                          part(FacingParams, "facing"), section["allow_empty"])
 
 
@@ -177,6 +179,20 @@ def look_alike_chance(detected: int, visible: int, rate: float) -> float:
     return float(binom.sf(int(detected) - 1, visible, rate)) if detected > 0 else 1.0
 
 
+def looks_alike(detected: int, visible: int, params: MapParams) -> str:
+    """Why an element detected in ``detected`` of the ``visible`` frames that could see it is taken
+    for a look-alike, or "": mapping.look_alike_test ``rate``, a detection rate below
+    min_detection_rate; ``binomial``, a look-alike would reach as many detections with a chance
+    above look_alike_alpha (:func:`look_alike_chance`)."""
+    if params.look_alike_test == "binomial":
+        chance = look_alike_chance(detected, visible, params.look_alike_rate)
+        if chance > params.look_alike_alpha:
+            return (f"a look-alike would be, at rate {params.look_alike_rate:g}, with chance {chance:.3g} > "
+                    f"{params.look_alike_alpha:g}")
+        return ""
+    return f"rate < {params.min_detection_rate}" if detected < params.min_detection_rate * visible else ""
+
+
 def detection_rates(fits: list[Fit], members: list[list[Observation]], visibility: Visibility) -> list[tuple[int, int]]:
     """Per element, (frames with a detection, frames whose camera could see it no farther than
     the 75th percentile of its detection distances): a real object is detected in most of the
@@ -236,11 +252,10 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     rates = detection_rates([f[3] for f in fitted], [f[1] for f in fitted], Visibility(drive, track, params.visibility))
     rows, cameras = [], {}
     for (candidate, members, ev, fit, costs), (detected, visible) in zip(fitted, rates):
-        chance = look_alike_chance(detected, visible, params.look_alike_rate)
-        if chance > params.look_alike_alpha:
+        why = looks_alike(detected, visible, params)
+        if why:
             rejected.append(_reject(candidate, members, f"detected in {detected} of {visible} frames that could see it "
-                                                        f"(a look-alike would be, at rate {params.look_alike_rate:g}, "
-                                                        f"with chance {chance:.3g} > {params.look_alike_alpha:g})"))
+                                                        f"({why})"))
             continue
         element = len(rows) + 1
         rows.append(_row(element, members[0].label, fit, members, ev, costs))
