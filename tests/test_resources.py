@@ -155,3 +155,13 @@ def test_the_run_summary_adds_up_each_stage_and_spans_it_from_start_to_end(tmp_p
     (tmp_path / "benchmarks" / "detect" / "seq1.tsv").write_text("s\n")
     with pytest.raises(ValueError, match=r"seq1.tsv: field 'columns': expected a Snakemake benchmark row"):
         resources.summary(tmp_path)
+
+
+def test_every_job_rule_of_the_studies_declares_its_resources():
+    """A job without resources gets Snakemake's defaults on a cluster; only the study's target
+    rule, which runs nothing, may lack them."""
+    text = (REPO / "workflow" / "rules" / "studies.smk").read_text()
+    bodies = re.split(r"\n(?=rule \w+:)", text)
+    missing = [re.match(r"rule (\w+):", b).group(1) for b in bodies
+               if b.startswith("rule ") and "script:" in b and "resources:" not in b]
+    assert missing == []

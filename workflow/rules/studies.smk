@@ -5,9 +5,10 @@
 from xdmap.studies import resolution
 
 STUDY = resolution.ResolutionStudy.from_config(config)
-# resources: those of the main run's rules that do the same work (they cover the paper's sizes;
-# measured here on the default seq1 up to 128x1812, results/benchmarks/resolution_*: 0.25-0.8 GB
-# and 0.5-4 min), but the training cost: twice the 2.5 GB peak measured at 128x1812
+# resources: the jobs that work on the study's drives keep the envelope measured here on the
+# default seq1 up to 128x1812 (results/benchmarks/resolution_*: 0.25-0.8 GB and 0.5-4 min; the
+# training cost twice the 2.5 GB peak measured at 128x1812), since resources.csv holds no study
+# job yet to fit their lines; the summaries and the table take model_tables' (small tables)
 
 
 wildcard_constraints:
@@ -78,6 +79,9 @@ rule resolution_map_quality:
         "results/benchmarks/resolution_map_quality/{lidar}/{seq}.tsv"
     conda:
         ENV
+    resources:
+        mem_mb=4000,
+        runtime=120,
     params:
         evaluation=config["evaluation"],
     script:
@@ -209,6 +213,9 @@ rule resolution_summary:
         "results/benchmarks/resolution_summary/{lidar}/{variant}/{seq}.tsv"
     conda:
         ENV
+    resources:
+        mem_mb=mem_mb_of("model_tables"),
+        runtime=runtime_of("model_tables"),
     script:
         "../scripts/resolution_summary.py"
 
@@ -246,6 +253,9 @@ rule resolution_table:
         "results/benchmarks/resolution_table.tsv"
     conda:
         ENV
+    resources:
+        mem_mb=mem_mb_of("model_tables"),
+        runtime=runtime_of("model_tables"),
     params:
         order=STUDY.names,
         baseline=STUDY.baseline.name,
