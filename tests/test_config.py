@@ -309,22 +309,23 @@ def test_simulated_drives_stay_within_the_slack_of_their_nominal_roads(name):
     import numpy as np
     from scipy.spatial import cKDTree
 
-    from xdmap.config import ROUTE_SLACK_M, ROUTE_STEP_M, nominal_roads
+    from xdmap.config import ROUTE_STEP_M, nominal_roads, route_slack_m
     from xdmap.sim.drive import city_from_config
     from xdmap.sim.trajectory import drive
 
     cfg = load_config(REPO / "config" / f"{name}.yaml")
     for seq in cfg["sequences"].values():
-        spec = cfg["cities"][seq["city"]]
-        g = spec["grid"]
-        slack = np.sqrt(2.0) * g["jitter_m"] + g["curve_m"] + 2.0 * spec["road"]["lane_width_m"] + ROUTE_SLACK_M
+        g = cfg["cities"][seq["city"]]["grid"]
+        slack = route_slack_m(cfg["cities"][seq["city"]])
         city = city_from_config(seq["city"], cfg)
         nodes = city.nodes
         nominal = np.stack([nodes["i"], nodes["j"]], axis=1) * g["block_m"]
         assert np.abs(nodes[["x", "y"]].to_numpy() - nominal).max() <= g["jitter_m"]
         path = drive(city, [tuple(r) for r in seq["route"]], seq["speed_mps"])
         gap, _ = cKDTree(nominal_roads(seq["route"], g["block_m"])).query(np.stack([path.x, path.y], axis=1))
-        assert gap.max() <= slack - ROUTE_STEP_M / 2.0, (seq, gap.max(), slack)
+        # the trajectory, sampled densely, within the slack less the sampling half-step it allows, with as
+        # much margin again
+        assert gap.max() <= slack - ROUTE_STEP_M, (seq, gap.max(), slack)
 
 
 def test_a_seed_variant_that_no_task_trains_is_refused():

@@ -283,6 +283,16 @@ def nominal_roads(route: list, block_m: float, step_m: float = ROUTE_STEP_M) -> 
     return np.concatenate(points)
 
 
+def route_slack_m(city: dict) -> float:
+    """How far (m) a simulated drive may lie from the nearest point sampled on its nominal roads
+    (:func:`nominal_roads`), for a validated ``cities`` entry: junction jitter (per axis, so x
+    sqrt 2), road bulge, two lanes, :data:`ROUTE_SLACK_M` for smoothed corners, and half the
+    sampling step."""
+    g = city["grid"]
+    return (np.sqrt(2.0) * g["jitter_m"] + g["curve_m"] + 2.0 * city["road"]["lane_width_m"] + ROUTE_SLACK_M
+            + ROUTE_STEP_M / 2.0)
+
+
 def _check_test_areas_on_the_grid(config: dict, source: str) -> None:
     """Test areas of a synthetic city must come near its roads; when models train, the simulated
     drives must hold test frames and training frames. Checked on the nominal grid with a slack
@@ -293,8 +303,7 @@ def _check_test_areas_on_the_grid(config: dict, source: str) -> None:
     areas = split["test_areas"]
     if not areas:
         return
-    slack = {name: np.sqrt(2.0) * c["grid"]["jitter_m"] + c["grid"]["curve_m"] + 2.0 * c["road"]["lane_width_m"]
-             + ROUTE_SLACK_M + ROUTE_STEP_M / 2.0 for name, c in cities.items()}
+    slack = {name: route_slack_m(c) for name, c in cities.items()}
     for k, area in enumerate(areas):
         city = cities.get(area["city"])
         if city is None:
@@ -342,8 +351,8 @@ def _check_training(config: dict, source: str) -> None:
         if len(set(variants)) != len(variants):
             raise ConfigError(f"{source}: training.{task}.variants: a variant is listed twice ({variants})")
     every = {v for task in TASKS for v in training[task]["variants"]}
-    for k, name in enumerate(training["seed_variants"]):
-        if trained and name not in every:
+    for k, name in enumerate(training["seed_variants"] if trained else []):
+        if name not in every:
             raise ConfigError(f"{source}: training.seed_variants.{k}: '{name}' is not trained by any task, so its "
                               f"{training['seeds']} seeds would train nothing (expected a variant of "
                               "training.<task>.variants)")
