@@ -165,3 +165,9 @@ def test_every_job_rule_of_the_studies_declares_its_resources():
     missing = [re.match(r"rule (\w+):", b).group(1) for b in bodies
                if b.startswith("rule ") and "script:" in b and "resources:" not in b]
     assert missing == []
+
+
+def test_the_summary_command_says_in_one_line_that_a_folder_holds_no_run(tmp_path, capsys):
+    assert resources.main(["summary", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip() == (f"resources summary: {tmp_path}: no benchmark file under benchmarks/ "
+                                               "(expected a run's results folder)")

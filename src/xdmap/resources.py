@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from functools import lru_cache
 from importlib import resources as package
 from pathlib import Path
@@ -332,7 +333,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "measure":
         print(measure_run(args.results, args.label).to_csv(index=False, header=False, float_format="%.3f"), end="")
     elif args.command == "summary":
-        print(summary(args.results).to_string(index=False, float_format=lambda x: f"{x:.1f}"))
+        try:
+            table = summary(args.results)
+        except ValueError as err:  # no run there, or a file that is no benchmark: one line, not a traceback
+            print(f"resources summary: {err}", file=sys.stderr)
+            return 2
+        print(table.to_string(index=False, float_format=lambda x: f"{x:.1f}"))
     else:
         from xdmap.config import load_config
         print(plan(load_config(args.config)).to_string(index=False))
