@@ -17,6 +17,10 @@ from xdmap.artifacts import ArtifactError
 from xdmap.learn import checkpoint
 from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.semantic import ConfusionMatrix
+from xdmap.poses.table import load_poses
+from xdmap.render.inputs import NetworkInputs, load_inputs, save_inputs, write_inputs
+from xdmap.render.labelset import FrameLabels, SequenceLabels, load_labels, save_labels, write_labels
+from xdmap.render.quality import CONFUSIONS, LabelQuality, load_label_quality, save_label_quality
 
 
 def _poses(n: int = 4) -> pd.DataFrame:
@@ -39,7 +43,7 @@ def test_a_table_round_trips_with_its_identity_and_the_same_bytes(tmp_path):
     artifacts.POSES.save(b, _poses(), sequence="s1")
     assert _md5(a) == _md5(b)
     pd.testing.assert_frame_equal(artifacts.POSES.load(a, sequence="s1"), _poses())
-    poses = artifacts.load_poses(a)
+    poses = load_poses(a)
     assert poses.sequence == "s1" and np.allclose(poses.track.at(np.array([0.15]))[0][0, 3], 2.25)
     assert artifacts.load_tables(artifacts.POSES, [a])["s1"]["x"].tolist() == [0.0, 1.5, 3.0, 4.5]
 
@@ -86,10 +90,10 @@ def test_poses_with_bad_values_are_refused(tmp_path):
     path = tmp_path / "poses.parquet"
     artifacts.POSES.save(path, _poses().assign(t=[0.0, 0.2, 0.1, 0.3]), sequence="s1")
     with pytest.raises(ArtifactError, match="field 't': expected strictly increasing times"):
-        artifacts.load_poses(path)
+        load_poses(path)
     artifacts.POSES.save(path, _poses().assign(x=[0.0, np.nan, 1.0, 2.0]), sequence="s1")
     with pytest.raises(ArtifactError, match="expected finite values"):
-        artifacts.load_poses(path)
+        load_poses(path)
 
 
 def _flip_a_bit_of(path, value: float) -> None:
@@ -109,11 +113,11 @@ def test_a_flipped_bit_in_a_parquet_page_is_caught(tmp_path):
 
     path = tmp_path / "poses.parquet"
     artifacts.POSES.save(path, _poses().assign(x=[0.0, 1.2345678, 2.0, 3.0]), sequence="s1")
-    assert artifacts.load_poses(path).table["x"].iloc[1] == 1.2345678
+    assert load_poses(path).table["x"].iloc[1] == 1.2345678
     _flip_a_bit_of(path, 1.2345678)
     with pytest.raises(ArtifactError, match="poses.parquet: field 'file': expected a Parquet poses table "
                                             r"\(every page's checksum intact\).*CRC checksum verification failed"):
-        artifacts.load_poses(path)
+        load_poses(path)
     table = pd.DataFrame({"t": [0.0, 0.1], "x": [9.87654321, 1.0]})
     io.save_parquet(tmp_path / "gnss.parquet", table)
     _flip_a_bit_of(tmp_path / "gnss.parquet", 9.87654321)
@@ -132,7 +136,7 @@ def test_a_map_of_another_sequence_is_refused(tmp_path):
         artifacts.MAP.load(path, sequence="ci_a")
     artifacts.POSES.save(tmp_path / "poses.parquet", _poses(), sequence="ci_b")
     with pytest.raises(ArtifactError, match="field 'sequence': expected 'ci_a', found 'ci_b'"):
-        artifacts.load_poses(tmp_path / "poses.parquet", sequence="ci_a")
+        load_poses(tmp_path / "poses.parquet", sequence="ci_a")
 
 
 def _map_rows() -> pd.DataFrame:
@@ -153,7 +157,7 @@ def _write_unchecked(path, artifact, table: pd.DataFrame, **keys: str) -> None:
     import json
 
     arrow = pa.Table.from_pandas(table[artifact.names], schema=artifact.schema, preserve_index=False)
-    meta = {artifacts._META: json.dumps({"artifact": artifact.kind, **keys}, sort_keys=True).encode()}
+    meta = {artifacts.core._META: json.dumps({"artifact": artifact.kind, **keys}, sort_keys=True).encode()}
     pq.write_table(arrow.replace_schema_metadata(meta), path)
 
 
@@ -187,10 +191,10 @@ def test_pose_values_are_checked_on_read(tmp_path):
     path = tmp_path / "poses.parquet"
     _write_unchecked(path, artifacts.POSES, _poses().assign(qw=[1.0, 1.01, 1.0, 1.0]), sequence="s1")
     with pytest.raises(ArtifactError, match="field 'quaternion_norm': expected unit quaternions.*row 1 \\(frame 1\\)"):
-        artifacts.load_poses(path)
+        load_poses(path)
     _write_unchecked(path, artifacts.POSES, _poses().assign(sigma_yaw=0.0), sequence="s1")
     with pytest.raises(ArtifactError, match="field 'sigma_yaw': expected a finite stated sigma > 0"):
-        artifacts.load_poses(path)
+        load_poses(path)
 
 
 def test_a_sequence_column_must_agree_with_the_identity(tmp_path):
@@ -211,29 +215,29 @@ def test_pairing_by_name_refuses_a_sequence_twice(tmp_path):
         artifacts.load_tables(artifacts.POSES, [tmp_path / "a.parquet", tmp_path / "b.parquet"])
 
 
-def _labels(sequence="s1") -> artifacts.SequenceLabels:
+def _labels(sequence="s1") -> SequenceLabels:
     sem = np.zeros((2, 3, 4), np.uint8)
     sem[0, 1, 1] = 1
-    return artifacts.SequenceLabels("xdmap_r50_f10_mc", sequence, np.array([3, 8]), sem, sem.astype(np.uint32),
+    return SequenceLabels("xdmap_r50_f10_mc", sequence, np.array([3, 8]), sem, sem.astype(np.uint32),
                                     sem, np.array([0, 2, 5]), [np.arange(2, dtype=np.uint8), np.arange(2, 5, dtype=np.uint8)],
                                     [np.zeros(2, np.uint32), np.zeros(3, np.uint32)])
 
 
 def test_labels_round_trip_with_their_variant_and_sequence(tmp_path):
     path = tmp_path / "labels.npz"
-    artifacts.save_labels(path, _labels())
+    save_labels(path, _labels())
     again = tmp_path / "again.npz"
-    artifacts.save_labels(again, _labels())
+    save_labels(again, _labels())
     assert _md5(path) == _md5(again)
-    loaded = artifacts.load_labels(path, variant="xdmap_r50_f10_mc")
+    loaded = load_labels(path, variant="xdmap_r50_f10_mc")
     assert (loaded.variant, loaded.sequence, loaded.frames.tolist()) == ("xdmap_r50_f10_mc", "s1", [3, 8])
     assert loaded.points(1)[0].tolist() == [2, 3, 4] and loaded.index(8) == 1
     with pytest.raises(ArtifactError, match="field 'variant': expected 'b1_r50_f10_mc'"):
-        artifacts.load_labels(path, variant="b1_r50_f10_mc")
+        load_labels(path, variant="b1_r50_f10_mc")
     with pytest.raises(ArtifactError, match="expected a inputs artifact, found 'labels'"):
-        artifacts.load_inputs(path)
+        load_inputs(path)
     with pytest.raises(ValueError, match="arrays disagree"):
-        artifacts.SequenceLabels("v", "s", np.array([1]), *[np.zeros((2, 3, 4), np.uint8)] * 3, np.array([0, 1]),
+        SequenceLabels("v", "s", np.array([1]), *[np.zeros((2, 3, 4), np.uint8)] * 3, np.array([0, 1]),
                                  [np.zeros(1, np.uint8)], [np.zeros(1, np.uint32)])
 
 
@@ -241,42 +245,42 @@ def test_an_archive_with_a_wrong_array_is_refused(tmp_path):
     from xdmap import io
 
     path = tmp_path / "labels.npz"
-    artifacts.save_labels(path, _labels())
+    save_labels(path, _labels())
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
     assert sorted(arrays)[:3] == ["_artifact", "frames", "instance/000000"]  # one member per frame
     io.save_npz(path, **{**arrays, "semantic/000001": arrays["semantic/000001"].astype(np.int64)})
-    loaded = artifacts.load_labels(path)  # a frame is checked when it is read
+    loaded = load_labels(path)  # a frame is checked when it is read
     assert loaded.semantic[0][1, 1] == 1
     with pytest.raises(ArtifactError, match=r"field 'semantic/000001': expected uint8 of shape \(3, 4\), found int64"):
         loaded.semantic[1]
     io.save_npz(path, **{**arrays, "point_instance/000001": np.zeros(4, np.uint32)})
     with pytest.raises(ArtifactError, match=r"field 'point_instance/000001': expected uint32 of shape \(3,\)"):
-        artifacts.load_labels(path).points(1)
+        load_labels(path).points(1)
     io.save_npz(path, **{k: v for k, v in arrays.items() if k != "semantic_undilated/000001"})
     with pytest.raises(ArtifactError, match="field 'semantic_undilated/000001': expected frame 1's uint8 array.*no such"):
-        artifacts.load_labels(path)
+        load_labels(path)
     io.save_npz(path, **{k: v for k, v in arrays.items() if k != "point_offsets"})
     with pytest.raises(ArtifactError, match="field 'point_offsets': expected a int64 array.*no such array"):
-        artifacts.load_labels(path)
+        load_labels(path)
     io.save_npz(path, **{**arrays, "point_offsets": np.array([0, 3, 2])})
     with pytest.raises(ArtifactError, match="field 'point_offsets': expected 3 non-decreasing offsets"):
-        artifacts.load_labels(path)
+        load_labels(path)
     path.write_bytes(b"PK garbage")
     with pytest.raises(ArtifactError, match="field 'file': expected a readable NPZ labels archive"):
-        artifacts.load_labels(path)
+        load_labels(path)
 
 
 def test_a_corrupt_frame_is_named_when_it_is_read(tmp_path):
     path = tmp_path / "labels.npz"
-    artifacts.save_labels(path, _labels())
+    save_labels(path, _labels())
     with zipfile.ZipFile(path) as zf:
         info = zf.getinfo("semantic/000001.npy")
     data = bytearray(path.read_bytes())
     start = info.header_offset + 30 + len(info.filename) + len(info.extra)  # the local header, then the data
     data[start:start + info.compress_size] = bytes(info.compress_size)  # zeros: not a deflate stream
     path.write_bytes(bytes(data))
-    loaded = artifacts.load_labels(path)
+    loaded = load_labels(path)
     assert loaded.semantic[0].shape == (3, 4)
     with pytest.raises(ArtifactError, match="labels.npz: field 'semantic/000001': expected a readable uint8 array"):
         loaded.semantic[1]
@@ -288,33 +292,33 @@ def test_labels_and_inputs_stream_to_the_same_bytes_as_in_memory(tmp_path):
     frame by frame (FrameStack) with the same values."""
     labels = _labels()
     streamed = tmp_path / "streamed.npz"
-    n = artifacts.write_labels(streamed, labels.variant, labels.sequence, (3, 4),
+    n = write_labels(streamed, labels.variant, labels.sequence, (3, 4),
                                ((f, labels.frame_labels(k)) for k, f in enumerate(labels.frames)))
-    artifacts.save_labels(tmp_path / "memory.npz", labels)
+    save_labels(tmp_path / "memory.npz", labels)
     assert n == 2 and _md5(streamed) == _md5(tmp_path / "memory.npz")
-    loaded = artifacts.load_labels(streamed)
+    loaded = load_labels(streamed)
     assert isinstance(loaded.semantic, artifacts.FrameStack) and loaded.semantic.shape == (2, 3, 4)
     assert all(np.array_equal(a, b) for a, b in zip(loaded.semantic, labels.semantic))
     assert loaded.point_counts.tolist() == [2, 3] and loaded.points(0)[0].tolist() == [0, 1]
     with pytest.raises(IndexError):
         loaded.semantic[2]
-    bad = artifacts.FrameLabels(*(np.asarray(getattr(labels.frame_labels(0), n)) for n in
+    bad = FrameLabels(*(np.asarray(getattr(labels.frame_labels(0), n)) for n in
                                   ("semantic", "instance", "semantic_undilated", "point_semantic")),
                                 np.zeros(2, np.int64))
     with pytest.raises(ValueError, match="point_instance is int64 of shape \\(2,\\) \\(expected uint32"):
-        artifacts.write_labels(tmp_path / "bad.npz", "v", "s", (3, 4), [(0, bad)])
+        write_labels(tmp_path / "bad.npz", "v", "s", (3, 4), [(0, bad)])
     assert not (tmp_path / "bad.npz").exists() and not list(tmp_path.glob(".bad.npz*"))
 
     ch = np.arange(2 * 5 * 3 * 4).reshape(2, 5, 3, 4).astype(np.float16)
     valid = ch[:, 0] > 10
-    inputs = artifacts.NetworkInputs.from_frames("s1", True, (5, 3, 4), [(4, ch[0], valid[0]), (9, ch[1], valid[1])])
+    inputs = NetworkInputs.from_frames("s1", True, (5, 3, 4), [(4, ch[0], valid[0]), (9, ch[1], valid[1])])
     path = tmp_path / "inputs.npz"
-    artifacts.save_inputs(path, inputs)
-    again = artifacts.load_inputs(path, sequence="s1", mc="mc")
+    save_inputs(path, inputs)
+    again = load_inputs(path, sequence="s1", mc="mc")
     assert again.frames.tolist() == [4, 9] and again.channels.shape == (2, 5, 3, 4) and again.valid.shape == (2, 3, 4)
     assert np.array_equal(again.channels[1], ch[1]) and np.array_equal(again.valid[0], valid[0])
     with pytest.raises(ValueError, match="valid is float16"):
-        artifacts.write_inputs(tmp_path / "bad.npz", "s1", True, (5, 3, 4), [(4, ch[0], ch[0, 0])])
+        write_inputs(tmp_path / "bad.npz", "s1", True, (5, 3, 4), [(4, ch[0], ch[0, 0])])
 
 
 def test_loaded_frames_are_read_one_at_a_time(tmp_path):
@@ -323,13 +327,13 @@ def test_loaded_frames_are_read_one_at_a_time(tmp_path):
 
     H, W, F = 64, 512, 40
     rng = np.random.default_rng(0)
-    frame = artifacts.FrameLabels(rng.integers(0, 4, (H, W), dtype=np.uint8), np.zeros((H, W), np.uint32),
+    frame = FrameLabels(rng.integers(0, 4, (H, W), dtype=np.uint8), np.zeros((H, W), np.uint32),
                                   np.zeros((H, W), np.uint8), np.zeros(H * W, np.uint8), np.zeros(H * W, np.uint32))
     path = tmp_path / "labels.npz"
-    artifacts.write_labels(path, "v", "s", (H, W), ((f, frame) for f in range(F)))
+    write_labels(path, "v", "s", (H, W), ((f, frame) for f in range(F)))
     per_frame = 6 * H * W + 5 * H * W
     tracemalloc.start()
-    loaded = artifacts.load_labels(path)
+    loaded = load_labels(path)
     total = sum(int(loaded.semantic[k].sum()) + len(loaded.points(k)[1]) + int(loaded.instance[k].max())
                 for k in range(F))
     peak = tracemalloc.get_traced_memory()[1]
@@ -357,38 +361,39 @@ def test_label_quality_round_trips_and_pools_by_summing_counts(tmp_path):
         cm = ConfusionMatrix().accumulate(np.array([1] * tp + [0]), np.array([1] * (tp + 1)))
         pq = PanopticQuality()
         pq.tp[1], pq.iou_sum[1] = tp, 0.8 * tp
-        return artifacts.LabelQuality({name: cm for name in artifacts.CONFUSIONS}, pq)
+        return LabelQuality({name: cm for name in CONFUSIONS}, pq)
 
     path = tmp_path / "quality.json"
-    artifacts.save_label_quality(path, quality(3), "xdmap_r50_f10_mc", "s1")
-    keys, loaded = artifacts.load_label_quality(path)
+    save_label_quality(path, quality(3), "xdmap_r50_f10_mc", "s1")
+    keys, loaded = load_label_quality(path)
     assert keys == {"variant": "xdmap_r50_f10_mc", "sequence": "s1"}
     assert loaded.confusion["cm3d"].counts[1, 1] == 3 and loaded.panoptic.tp[1] == 3
-    pooled = artifacts.LabelQuality.pooled([loaded, quality(5)])
+    pooled = LabelQuality.pooled([loaded, quality(5)])
     assert pooled.confusion["cm2d"].counts[1, 1] == 8 and pooled.confusion["cm2d"].counts[1, 0] == 2
     assert pooled.panoptic.tp[1] == 8 and pooled.panoptic.iou_sum[1] == pytest.approx(6.4)
 
 
 def test_a_city_folder_loads_without_a_config(ci_config, tmp_path):
+    from xdmap.sim.city import City
     from xdmap.sim.drive import city_from_config
 
     city = city_from_config("tiny", ci_config)
-    artifacts.save_city(tmp_path / "tiny", city)
-    loaded = artifacts.load_city(tmp_path / "tiny")
+    city.save(tmp_path / "tiny")
+    loaded = City.load(tmp_path / "tiny")
     assert loaded.name == "tiny" and loaded.params == city.params
     pd.testing.assert_frame_equal(loaded.objects, city.objects)
     assert all(np.array_equal(loaded.polylines[e], p) for e, p in city.polylines.items())
     (tmp_path / "tiny" / "city.yaml").write_text("artifact: city\nname: tiny\nparams: {nx: 3}\n")
     with pytest.raises(ArtifactError, match="city.yaml: field 'params': expected every CityParams field"):
-        artifacts.load_city(tmp_path / "tiny")
+        City.load(tmp_path / "tiny")
 
 
 @pytest.mark.parametrize("name, load", [
-    ("poses.parquet", lambda p: artifacts.load_poses(p)),
+    ("poses.parquet", lambda p: load_poses(p)),
     ("map.parquet", lambda p: artifacts.MAP.load(p)),
     ("pose_quality.json", lambda p: artifacts.POSE_QUALITY.load(p)),
-    ("labels.npz", lambda p: artifacts.load_labels(p)),
-    ("inputs.npz", lambda p: artifacts.load_inputs(p)),
+    ("labels.npz", lambda p: load_labels(p)),
+    ("inputs.npz", lambda p: load_inputs(p)),
     ("model.pt", lambda p: checkpoint.read_model(p)),
 ])
 def test_a_directory_where_a_result_file_belongs_is_refused(tmp_path, name, load):

@@ -7,11 +7,11 @@ import pandas as pd
 import pytest
 
 from xdmap import artifacts, labels
-from xdmap.artifacts import SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.mapping.quality import truth_elements
 from xdmap.motion import PoseTrack, scan_at_reference
 from xdmap.render.breakdown import REASONS, breakdown, distance_table, loss_table, object_table
+from xdmap.render.labelset import SequenceLabels, load_labels, write_labels
 from xdmap.render.xdmap_labels import LabelParams, render_xdmap
 
 VARIANT = "xdmap_r50_f10_mc"
@@ -110,7 +110,7 @@ def test_labels_rendered_in_parts_and_joined_are_the_one_piece_bytes(scene, tmp_
     args = (drive, variant, table, empty, track, split)
 
     def write(path, frames):
-        return artifacts.write_labels(path, variant.name, drive.meta.sequence, shape, frames)
+        return write_labels(path, variant.name, drive.meta.sequence, shape, frames)
 
     whole = tmp_path / "whole.npz"
     n = write(whole, render_frames(*args))
@@ -118,7 +118,7 @@ def test_labels_rendered_in_parts_and_joined_are_the_one_piece_bytes(scene, tmp_
     parts = [tmp_path / f"{k + 1}-of-3.npz" for k in range(3)]
     for k, path in enumerate(parts):
         write(path, render_frames(*args, part=(k, 3)))
-    assert sum(len(artifacts.load_labels(p).frames) for p in parts) == n
+    assert sum(len(load_labels(p).frames) for p in parts) == n
     write(tmp_path / "joined.npz", joined_parts(drive, variant, split, parts[::-1]))  # any order of parts
     assert (tmp_path / "joined.npz").read_bytes() == whole.read_bytes()
     with pytest.raises(artifacts.ArtifactError, match=r"field 'frames'.*in one of 2 parts.*missing \[0"):

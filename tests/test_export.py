@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from xdmap import io, labels
-from xdmap.artifacts import SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.formats import semantickitti
 from xdmap.formats.coco_panoptic import rgb_to_id
 from xdmap.render.export import export_labels
+from xdmap.render.labelset import SequenceLabels
 
 
 def _rendered(drive) -> SequenceLabels:

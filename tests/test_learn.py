@@ -18,7 +18,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from xdmap import labels
-from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.geometry.spherical import SphericalLidar
 from xdmap.learn import experiments
 from xdmap.learn.data import (AugmentParams, PointSample, RangeSample, RangeSet, TrainingDataError, augment_points,
@@ -27,6 +26,8 @@ from xdmap.learn.train import TrainParams, fit, lr_factor
 from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.scores import FrameCounts, combination, scores, seed_summary
 from xdmap.metrics.semantic import ConfusionMatrix
+from xdmap.render.inputs import NetworkInputs
+from xdmap.render.labelset import SequenceLabels
 from xdmap.render.range_image import network_inputs
 
 LIDAR = SphericalLidar.uniform(16, 15, -25, 64, 0.1, 100, 1)

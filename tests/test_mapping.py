@@ -25,6 +25,7 @@ from xdmap.mapping.fit import (Evidence, Fit, FitParams, fit_cylinder, fit_sign,
 from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map
+from xdmap.poses.table import load_poses
 
 
 def test_edge_points_lie_half_a_pixel_outside_the_mask():
@@ -333,7 +334,7 @@ def test_map_of_a_simulated_drive_exports_a_ply(ci_drive, ci_config, tmp_path):
     detections = detect_drive(make_detector(ci_config["detector"], drive, ci_config["seed"]), drive)
     poses = estimate_poses(drive, PoseParams())
     artifacts.POSES.save(tmp_path / "poses.parquet", poses, sequence="ci_a")
-    track = artifacts.load_poses(tmp_path / "poses.parquet").track
+    track = load_poses(tmp_path / "poses.parquet").track
     table, rejected = build_map(drive, detections, track, MapParams.from_config(ci_config["mapping"]))
     assert len(table) >= 3 and set(table["class"]) <= set(labels.OBJECT_CLASSES)
     assert (table["n_detections"] >= 3).all() and len(rejected) > 0 and rejected["reason"].str.len().min() > 0

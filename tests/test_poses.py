@@ -9,14 +9,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import REPO
+from xdmap import artifacts
 from xdmap.config import load_config
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.poses import graph
-from xdmap import artifacts
 from xdmap.poses.estimate import PoseParams, estimate_poses
 from xdmap.poses.lidar_odometry import LIDAR, WHEEL, IcpParams, LidarOdometry
 from xdmap.poses.quality import GOALS, align_rigid, pose_quality, quality_table
+from xdmap.poses.table import load_poses
 from xdmap.poses.wheel import WheelOdometry
 
 
@@ -198,7 +199,7 @@ def test_estimate_poses_writes_the_documented_table(ci_drive, tmp_path):
     assert q["ate_aligned_trans_rmse_m"] <= GOALS["ate_trans_rmse_m"] and q["ate_trans_rmse_m"] < 2.0
     path = tmp_path / "poses.parquet"
     artifacts.POSES.save(path, table, sequence="ci_a")
-    poses = artifacts.load_poses(path, sequence="ci_a")
+    poses = load_poses(path, sequence="ci_a")
     assert poses.sequence == "ci_a" and np.allclose(poses.track.at(table["t"].to_numpy()), T_est)
 
 

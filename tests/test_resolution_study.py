@@ -15,7 +15,6 @@ from tests.conftest import REPO
 from tests.workflow_support import planned_jobs, snakemake, timeout_after
 from xdmap import artifacts, labels
 from xdmap import workflow as targets
-from xdmap.artifacts import CONFUSIONS, LabelQuality
 from xdmap.config import ConfigError, validate_config
 from xdmap.drive import RawDrive
 from xdmap.metrics.panoptic import PanopticQuality
@@ -23,6 +22,8 @@ from xdmap.metrics.semantic import ConfusionMatrix
 from xdmap.render.quality import quality_row
 from xdmap.studies.resolution import TIMED_STEPS, TIMING, Lidar, ResolutionStudy, sensors_at, split_inputs
 from xdmap.studies.resolution_table import (QUALITY, default_training, study_figure, study_tables, summarise)
+from xdmap.render.labelset import load_labels
+from xdmap.render.quality import CONFUSIONS, LabelQuality, load_label_quality
 from xdmap.variants import TASKS
 
 CLASSES = [labels.class_name(c) for c in labels.OBJECT_CLASSES]
@@ -317,11 +318,11 @@ def test_the_study_table_holds_what_each_resolution_measured(study_run, ci_confi
     assert table[["rows", "columns"]].values.tolist() == [[16, 256], [32, 512]]
     res = study_run / "results/studies/resolution"
     for _, row in table.iterrows():
-        keys, q = artifacts.load_label_quality(res / row["lidar"] / f"labels/{study.variant}/ci_a/quality.json")
+        keys, q = load_label_quality(res / row["lidar"] / f"labels/{study.variant}/ci_a/quality.json")
         expected = quality_row(keys["variant"], keys["sequence"], q)
         for m in QUALITY:
             assert row[f"miou{m}"] == pytest.approx(expected[f"miou{m}"], nan_ok=True)
-        labelled = artifacts.load_labels(res / row["lidar"] / f"labels/{study.variant}/ci_a/labels.npz")
+        labelled = load_labels(res / row["lidar"] / f"labels/{study.variant}/ci_a/labels.npz")
         assert labelled.semantic.shape[1:] == (row["rows"], row["columns"])
         for step in TIMED_STEPS:
             suffix = f"_{study.variant}" if step == "rendering" else ""
@@ -336,7 +337,7 @@ def test_the_study_table_holds_what_each_resolution_measured(study_run, ci_confi
     assert set(distance["lidar"]) == set(study.names) and set(distance["kind"]) == {"2d", "2d_undilated", "3d"}
     # every truth point of an object class is in one distance bin: the 3D truth counts add up
     for name in study.names:
-        labelled = artifacts.load_labels(res / name / f"labels/{study.variant}/ci_a/labels.npz")
+        labelled = load_labels(res / name / f"labels/{study.variant}/ci_a/labels.npz")
         drive = RawDrive.open(res / name / "drives/ci_a")
         truth = sum(int(np.isin(drive.truth_points(int(f))["semantic"], labels.OBJECT_CLASSES).sum())
                     for f in labelled.frames)

@@ -87,15 +87,16 @@ def test_the_import_graph_reads_imports_inside_functions():
 LAYERS = {
     "xdmap": 0, "io": 0, "labels": 0, "logs": 0, "seeding": 0, "parallel": 0, "tables": 0, "variants": 0,
     "geometry": 0,
-    "formats": 1, "metrics": 1, "config": 1, "motion": 1, "plotting": 1,
-    "drive": 2, "artifacts": 2,
+    "formats": 1, "metrics": 1, "config": 1, "motion": 1, "plotting": 1, "artifacts": 1,
+    "drive": 2,
     "workflow": 3,
     "sim": 4, "detect": 5, "poses": 5, "split": 5, "mapping": 6, "render": 7, "figures": 7,
     "learn": 8, "studies": 9, "browser": 9, "resources": 10,
 }
-UPWARD = {("xdmap.artifacts", "xdmap.sim.city")}
-"""The imports that go up a floor today (issue 27: the city's codec moves onto City). It may only
-shrink: a new upward import fails the test, and one that is gone must leave this list."""
+UPWARD: set[tuple[str, str]] = set()
+"""The imports that go up a floor: none today (the last, artifacts -> sim.city, went when the
+city's codec moved onto City). A new upward import fails the test; an exception listed here
+may only shrink."""
 
 
 def _floor(module: str) -> str:
@@ -138,6 +139,28 @@ def test_label_rendering_and_the_artifacts_import_neither_open3d_nor_gtsam_nor_t
     assert out.strip() == "[]"
 
 
+def _loaded_xdmap_modules(*modules: str) -> list[str]:
+    code = f"import sys; import {', '.join(modules)}; print(sorted(m for m in sys.modules if m.startswith('xdmap')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    return ast.literal_eval(out.strip())
+
+
+def test_the_artifacts_package_is_a_leaf():
+    """It imports only io, labels and geometry.primitives: the machinery and the schemas, no
+    container with behaviour (issue 27)."""
+    assert _loaded_xdmap_modules("xdmap.artifacts") == [
+        "xdmap", "xdmap.artifacts", "xdmap.artifacts.core", "xdmap.artifacts.frames", "xdmap.artifacts.schemas",
+        "xdmap.geometry", "xdmap.geometry.primitives", "xdmap.io", "xdmap.labels"]
+
+
+@pytest.mark.parametrize("module", ["xdmap.detect.base", "xdmap.detect.factory", "xdmap.render.range_image",
+                                    "xdmap.split", "xdmap.poses.table", "xdmap.render.labelset"])
+def test_the_detector_the_range_image_and_the_split_load_neither_the_simulator_nor_the_metrics(module):
+    loaded = _loaded_xdmap_modules(module)
+    assert module in loaded
+    assert [m for m in loaded if m.startswith(("xdmap.sim", "xdmap.metrics"))] == []
+
+
 def test_the_installed_package_validates_configs_outside_the_checkout(tmp_path):
     """Build the wheel, install it into a folder of its own and load a config from elsewhere:
     the schema comes with the package."""
@@ -161,7 +184,7 @@ def test_the_installed_package_validates_configs_outside_the_checkout(tmp_path):
 
 def _per_sequence_reads(tree: ast.AST) -> list[ast.Call]:
     """The calls of a script that read one per-sequence result file: ``artifacts.X.load(path)`` of
-    an artifact keyed by sequence, ``artifacts.load_poses/load_labels/load_inputs(path)``; not
+    an artifact keyed by sequence, ``load_poses/load_labels/load_inputs(path)``; not
     those inside a comprehension (an aggregation over every sequence, each file keyed by what it
     records)."""
     from xdmap import artifacts
@@ -170,11 +193,13 @@ def _per_sequence_reads(tree: ast.AST) -> list[ast.Call]:
               for n in ast.walk(comp)}
     calls = []
     for node in ast.walk(tree):
-        if not isinstance(node, ast.Call) or id(node) in inside or not isinstance(node.func, ast.Attribute):
+        if not isinstance(node, ast.Call) or id(node) in inside:
             continue
         f = node.func
-        if f.attr in ("load_poses", "load_labels", "load_inputs") and ast.unparse(f.value) == "artifacts":
+        if isinstance(f, ast.Name) and f.id in ("load_poses", "load_labels", "load_inputs"):
             calls.append(node)
+        elif not isinstance(f, ast.Attribute):
+            continue
         elif (f.attr == "load" and isinstance(f.value, ast.Attribute) and ast.unparse(f.value.value) == "artifacts"
               and "sequence" in getattr(getattr(artifacts, f.value.attr, None), "keys", ())):
             calls.append(node)

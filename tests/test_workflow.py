@@ -18,10 +18,14 @@ from tests.conftest import REPO
 from tests.workflow_support import FACTOR, SNAKEMAKE, command, planned_jobs, snakemake, timeout_after
 from xdmap import artifacts, figures, io, labels
 from xdmap import workflow as targets
-from xdmap.learn import checkpoint
 from xdmap.config import load_config, validate_config
 from xdmap.drive import RawDrive
+from xdmap.learn import checkpoint
 from xdmap.poses.quality import GOALS, pose_quality
+from xdmap.poses.table import load_poses
+from xdmap.render.inputs import load_inputs
+from xdmap.render.labelset import load_labels
+from xdmap.sim.city import City
 from xdmap.sim.drive import Rig, city_from_config, trigger_times
 from xdmap.sim.trajectory import drive
 from xdmap.split import frames_used
@@ -112,9 +116,9 @@ def test_every_result_records_what_it_is_and_whose(run):
         assert artifacts.MAP.identity(run / "results" / seq / "map.parquet", sequence=seq)
         with pytest.raises(artifacts.ArtifactError, match="field 'artifact': expected a map artifact, found 'poses'"):
             artifacts.MAP.load(run / "results" / seq / "poses.parquet")
-    labels_b = artifacts.load_labels(run / "results" / "labels" / "b1_r50_f10_mc" / "ci_b" / "labels.npz")
+    labels_b = load_labels(run / "results" / "labels" / "b1_r50_f10_mc" / "ci_b" / "labels.npz")
     assert (labels_b.variant, labels_b.sequence) == ("b1_r50_f10_mc", "ci_b")
-    city = artifacts.load_city(run / "results" / "cities" / "tiny")  # no config needed
+    city = City.load(run / "results" / "cities" / "tiny")  # no config needed
     pd.testing.assert_frame_equal(city.objects, city_from_config("tiny", CI).objects)
     assert city.params == city_from_config("tiny", CI).params
 
@@ -156,7 +160,7 @@ def test_poses_match_the_truth_and_the_quality_table(run):
     table = pd.read_csv(run / "results" / "tables" / "pose_quality.csv")
     assert list(table["sequence"]) == ["ci_a", "ci_b", "all"]
     for seq in ("ci_a", "ci_b"):
-        poses = artifacts.load_poses(run / "results" / seq / "poses.parquet", sequence=seq).table
+        poses = load_poses(run / "results" / seq / "poses.parquet", sequence=seq).table
         raw = RawDrive.open(run / "results" / "drives" / seq)
         assert list(poses["frame"]) == list(raw.frames["frame"])
         q = pose_quality(RawDrive.poses_matrix(poses)[1], RawDrive.poses_matrix(raw.truth_poses())[1])
@@ -284,7 +288,7 @@ def test_labels_of_every_variant_and_their_quality(run):
     rear = _never_in_view(raw)
     assert 0.3 < rear.mean() < 0.8  # a ~100 degree camera misses most of the turn
     for name in ("xdmap_r50_f10_mc", "b2_r50_f10_mc", "xdmap_r50_f2_mc"):
-        rendered = artifacts.load_labels(run / "results" / "labels" / name / "ci_b" / "labels.npz", variant=name)
+        rendered = load_labels(run / "results" / "labels" / name / "ci_b" / "labels.npz", variant=name)
         assert rendered.frames.tolist() == frames_used(split, 10.0, Variant.parse(name).rate_hz)
         assert rendered.semantic.shape == (len(rendered.frames), 16, 256)
         semantic = np.stack(list(rendered.semantic))  # read frame by frame (labels.npz holds one member each)
@@ -297,13 +301,13 @@ def test_labels_of_every_variant_and_their_quality(run):
             assert (semantic[:, :, rear] > 0).any()  # also where the camera never looked
     export = run / "results" / "exports" / "xdmap_r50_f10_mc" / "ci_b"
     assert sorted(p.name for p in export.iterdir() if not p.name.startswith(".")) == ["coco_panoptic", "semantickitti"]
-    rendered = artifacts.load_labels(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_b" / "labels.npz")
+    rendered = load_labels(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_b" / "labels.npz")
     labels_sk = sorted((export / "semantickitti" / "labels").iterdir())
     assert [p.stem for p in labels_sk] == [f"{f:06d}" for f in rendered.frames]
     first = np.fromfile(labels_sk[0], dtype=np.uint32)
     assert np.array_equal(first & 0xFFFF, rendered.points(0)[0])
     for mc in ("mc", "nomc"):
-        inputs = artifacts.load_inputs(run / "results" / "inputs" / mc / "ci_b" / "inputs.npz", sequence="ci_b", mc=mc)
+        inputs = load_inputs(run / "results" / "inputs" / mc / "ci_b" / "inputs.npz", sequence="ci_b", mc=mc)
         assert inputs.channels.shape == (len(inputs.frames), 5, 16, 256) and inputs.motion_compensation == (mc == "mc")
         valid, channels = np.stack(list(inputs.valid)), np.stack(list(inputs.channels))
         assert valid.any() and (channels[:, 0][valid] > 0).all()
@@ -337,7 +341,7 @@ def test_label_figures_show_the_labels_in_their_class_colours(run):
     from xdmap.render.label_figures import overlay_frame
 
     overlay = io.load_png(run / "results" / "figures" / "label_overlays.png")
-    xdmap = artifacts.load_labels(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_a" / "labels.npz")
+    xdmap = load_labels(run / "results" / "labels" / "xdmap_r50_f10_mc" / "ci_a" / "labels.npz")
     shown = np.unique(xdmap.semantic[xdmap.index(overlay_frame(xdmap))])
     assert set(shown) & set(labels.OBJECT_CLASSES)
     for c in (*labels.OBJECT_CLASSES, labels.IGNORE):  # the frame's classes in their colours, the baselines' ignore
@@ -671,7 +675,7 @@ def test_a_metric_recomputed_from_the_saved_predictions(run):
                 assert not folder.exists()
                 continue
             raw = RawDrive.open(run / "results" / "drives" / seq)
-            track = artifacts.load_poses(run / "results" / seq / "poses.parquet").track
+            track = load_poses(run / "results" / seq / "poses.parquet").track
             preds = predictions.read_2d(folder) if task == "semantic2d" else predictions.read_3d(folder)
             assert sorted(preds) == evaluated
             for frame, pred in preds.items():
@@ -762,7 +766,7 @@ def test_the_recipe_probe_trains_without_the_holdout_and_scores_its_training_fra
 
     out = run_probe(run / "results", "semantic2d", "xdmap_r50_f10_mc", "ci_b", [("steps", 3)], every=4)
     split = artifacts.load_tables(artifacts.SPLIT, [run / "results/ci_a/split.parquet"])["ci_a"]
-    labels_a = artifacts.load_labels(run / "results/labels/xdmap_r50_f10_mc/ci_a/labels.npz")
+    labels_a = load_labels(run / "results/labels/xdmap_r50_f10_mc/ci_a/labels.npz")
     trained = sorted(set(split.loc[split["split"] == "train", "frame"]) & set(labels_a.frames.tolist()))
     assert out["steps"] == 3 and out["frames_trained"] == len(trained)  # ci_a's training frames alone
     assert out["frames_scored"] > 0 and 0 <= out["mIoU"] <= 100 and out["set"] == {"steps": 3}

@@ -18,6 +18,9 @@ from xdmap import artifacts, labels
 from xdmap.drive import RawDrive
 from xdmap.formats import semantickitti
 from xdmap.geometry import se3
+from xdmap.poses.table import load_poses
+from xdmap.render.inputs import load_inputs
+from xdmap.render.labelset import load_labels
 
 pytestmark = pytest.mark.integration
 SEQ = "k360_00"
@@ -103,7 +106,7 @@ def test_the_lidar_poses_are_upright_and_where_the_fixture_drove(k360):
     work = k360[0]
     drive = RawDrive.open(work / "results" / "drives" / SEQ)
     assert drive.attitude is not None and len(drive.attitude) == kf.N_FRAMES - len(kf.NO_OXTS)
-    poses = artifacts.load_poses(work / "results" / SEQ / "poses.parquet", sequence=SEQ).table
+    poses = load_poses(work / "results" / SEQ / "poses.parquet", sequence=SEQ).table
     T = se3.from_xyz_quat(poses[["x", "y", "z"]].to_numpy(), poses[["qx", "qy", "qz", "qw"]].to_numpy())
     true = kf.vehicle_poses(poses["t"].to_numpy())
     err_m, err_rad = se3.relative_error(T @ kf.T_VEHICLE_LIDAR, true @ kf.T_VEHICLE_LIDAR)
@@ -118,11 +121,11 @@ def test_labels_exports_and_inputs_cover_every_kept_frame_at_the_drives_resoluti
     shape = (len(drive.meta.lidar.elevations_deg), drive.meta.lidar.columns)
     assert shape == (64, 2048)
     for variant in ("xdmap_r50_f10_mc", "b1_r50_f10_mc", "b2_r50_f10_mc"):
-        rendered = artifacts.load_labels(work / "results" / "labels" / variant / SEQ / "labels.npz", variant=variant)
+        rendered = load_labels(work / "results" / "labels" / variant / SEQ / "labels.npz", variant=variant)
         assert rendered.frames.tolist() == KEPT and rendered.image_shape == shape
         point_poles = sum(int((rendered.point_semantic[k] == labels.POLE).sum()) for k in range(len(KEPT)))
         assert point_poles > 0, variant
-    xdmap = artifacts.load_labels(work / "results" / "labels" / "xdmap_r50_f10_mc" / SEQ / "labels.npz")
+    xdmap = load_labels(work / "results" / "labels" / "xdmap_r50_f10_mc" / SEQ / "labels.npz")
     export = work / "results" / "exports" / "xdmap_r50_f10_mc" / SEQ / "semantickitti"
     assert sorted(p.stem for p in (export / "velodyne").iterdir()) == [f"{f:06d}" for f in KEPT]
     for k, frame in enumerate(KEPT):
@@ -131,7 +134,7 @@ def test_labels_exports_and_inputs_cover_every_kept_frame_at_the_drives_resoluti
         assert len(points) == len(semantic) == len(drive.scan(frame))
         assert np.array_equal(semantic, xdmap.point_semantic[k])
     for mc in ("mc", "nomc"):
-        inputs = artifacts.load_inputs(work / "results" / "inputs" / mc / SEQ / "inputs.npz", sequence=SEQ, mc=mc)
+        inputs = load_inputs(work / "results" / "inputs" / mc / SEQ / "inputs.npz", sequence=SEQ, mc=mc)
         assert inputs.channels.shape == (len(KEPT), 5, *shape)
 
 

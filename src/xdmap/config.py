@@ -23,6 +23,7 @@ import jsonschema
 import numpy as np
 import yaml
 
+from xdmap import io
 from xdmap.geometry import polygons
 from xdmap.variants import TASKS, Variant
 
@@ -387,6 +388,11 @@ def load_config(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level, found {type(data).__name__}")
     return validate_config(data, source=str(path))
+
+
+def save_config(path: str | Path, config: dict) -> None:
+    """The effective configuration (validated, defaults filled in) beside the results, atomically."""
+    io.save_yaml(path, dict(config))
 
 
 def reference_markdown(schema: dict | None = None) -> str:

@@ -1,8 +1,13 @@
-"""Result tables as text: GitHub Markdown and (for the paper's tables) LaTeX; written by xdmap.artifacts."""
+"""Result tables as text, GitHub Markdown and (for the paper's tables) LaTeX, and their writers
+(:func:`save_table`, :func:`save_table_tex`)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
+
+from xdmap import io
 
 
 def _cell(value: object, digits: int) -> str:
@@ -32,3 +37,17 @@ def latex(table: pd.DataFrame, digits: int = 2, caption: str = "") -> str:
         lines.append(" & ".join(_cell(v, digits).translate(escape) for v in row) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
     return "\n".join(lines) + "\n"
+
+
+def save_table(table: pd.DataFrame, csv: str | Path, md: str | Path, digits: int = 3) -> None:
+    """A result table as CSV and GitHub Markdown (floats with ``digits`` decimals), atomically."""
+    with io.atomic_path(csv) as tmp:
+        table.to_csv(tmp, index=False)
+    with io.atomic_path(md) as tmp:
+        tmp.write_text(markdown(table, digits))
+
+
+def save_table_tex(table: pd.DataFrame, tex: str | Path, digits: int = 2, caption: str = "") -> None:
+    """A paper table as a booktabs LaTeX table, atomically."""
+    with io.atomic_path(tex) as tmp:
+        tmp.write_text(latex(table, digits, caption))

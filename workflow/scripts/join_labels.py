@@ -3,6 +3,7 @@
 
 from xdmap import artifacts, logs
 from xdmap.drive import RawDrive
+from xdmap.render.labelset import write_labels
 from xdmap.render.sequence import joined_parts
 from xdmap.variants import Variant
 
@@ -10,4 +11,4 @@ logs.to_file(snakemake.log[0])
 seq = snakemake.wildcards.seq  # every per-sequence input must be this sequence's
 drive, variant = RawDrive.open(snakemake.input.drive), Variant.parse(snakemake.wildcards.variant)
 frames = joined_parts(drive, variant, artifacts.SPLIT.load(snakemake.input.split, sequence=seq), snakemake.input.parts)
-artifacts.write_labels(snakemake.output[0], variant.name, drive.meta.sequence, drive.meta.lidar.shape, frames)
+write_labels(snakemake.output[0], variant.name, drive.meta.sequence, drive.meta.lidar.shape, frames)

@@ -3,6 +3,8 @@
 
 from xdmap import artifacts, logs
 from xdmap.drive import RawDrive
+from xdmap.poses.table import load_poses
+from xdmap.render.inputs import write_inputs
 from xdmap.render.range_image import frame_inputs, input_shape
 from xdmap.split import frames_used
 
@@ -12,5 +14,5 @@ drive, mc = RawDrive.open(snakemake.input.drive), snakemake.wildcards.mc == "mc"
 # every frame a variant uses: the training frames at the full rate and the evaluated ones
 frames = frames_used(artifacts.SPLIT.load(snakemake.input.split, sequence=seq), drive.meta.frame_rate_hz,
                      drive.meta.frame_rate_hz)
-artifacts.write_inputs(snakemake.output[0], drive.meta.sequence, mc, input_shape(drive.meta.lidar),
-                       frame_inputs(drive, frames, artifacts.load_poses(snakemake.input.poses, sequence=seq).track, mc))
+write_inputs(snakemake.output[0], drive.meta.sequence, mc, input_shape(drive.meta.lidar),
+                       frame_inputs(drive, frames, load_poses(snakemake.input.poses, sequence=seq).track, mc))

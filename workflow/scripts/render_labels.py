@@ -5,6 +5,8 @@ frames (rule render_labels_part, a scatter of labels.chunks), streamed to labels
 from xdmap import artifacts, logs
 from xdmap.drive import RawDrive
 from xdmap.parallel import parse_scatter_item
+from xdmap.poses.table import load_poses
+from xdmap.render.labelset import write_labels
 from xdmap.render.sequence import RenderParams, render_frames
 from xdmap.variants import Variant
 
@@ -14,8 +16,8 @@ item = snakemake.wildcards.get("scatteritem")
 drive, variant = RawDrive.open(snakemake.input.drive), Variant.parse(snakemake.wildcards.variant)
 frames = render_frames(drive, variant, artifacts.MAP.load(snakemake.input.map, sequence=seq),
                        artifacts.DETECTIONS.load(snakemake.input.detections, sequence=seq),
-                       artifacts.load_poses(snakemake.input.poses, sequence=seq).track,
+                       load_poses(snakemake.input.poses, sequence=seq).track,
                        artifacts.SPLIT.load(snakemake.input.split, sequence=seq),
                        RenderParams.from_config(snakemake.params.labels),
                        part=parse_scatter_item(item) if item else None)
-artifacts.write_labels(snakemake.output[0], variant.name, drive.meta.sequence, drive.meta.lidar.shape, frames)
+write_labels(snakemake.output[0], variant.name, drive.meta.sequence, drive.meta.lidar.shape, frames)

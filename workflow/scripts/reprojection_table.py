@@ -3,7 +3,8 @@
 
 from xdmap import artifacts, logs
 from xdmap.mapping.reproject import reprojection_table
+from xdmap.tables import save_table
 
 logs.to_file(snakemake.log[0])
 table = reprojection_table(artifacts.load_tables(artifacts.REPROJECTION, snakemake.input.scores))
-artifacts.save_table(table, snakemake.output.csv, snakemake.output.md, digits=3)
+save_table(table, snakemake.output.csv, snakemake.output.md, digits=3)

@@ -5,6 +5,7 @@ poses), timed."""
 from xdmap import artifacts, logs
 from xdmap.drive import RawDrive
 from xdmap.mapping.build import MapParams
+from xdmap.poses.table import load_poses
 from xdmap.studies.resolution import TIMING
 from xdmap.studies.resolution_run import fit_map
 
@@ -12,7 +13,7 @@ logs.to_file(snakemake.log[0])
 seq = snakemake.wildcards.seq  # every per-sequence input must be this sequence's
 drive, w = RawDrive.open(snakemake.input.drive), snakemake.wildcards
 table, rejected, timing = fit_map(drive, artifacts.DETECTIONS.load(snakemake.input.detections, sequence=seq),
-                                  artifacts.load_poses(snakemake.input.poses, sequence=seq).track,
+                                  load_poses(snakemake.input.poses, sequence=seq).track,
                                   MapParams.from_config(snakemake.params.mapping))
 artifacts.REJECTED.save(snakemake.output.rejected, rejected, sequence=drive.meta.sequence)
 artifacts.MAP.save(snakemake.output.map, table, sequence=drive.meta.sequence)

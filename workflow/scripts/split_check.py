@@ -4,6 +4,7 @@ object leak per range and rate, write the split table, and draw the split."""
 
 from xdmap import artifacts, figures, logs, plotting, split
 from xdmap.drive import RawDrive
+from xdmap.tables import save_table
 
 logs.to_file(snakemake.log[0])
 p = snakemake.params
@@ -15,6 +16,6 @@ drives = [RawDrive.open(path) for path in snakemake.input.drives]
 rigs = artifacts.by_sequence((d.meta.sequence, d.meta.T_vehicle_lidar) for d in drives)
 leak = split.object_leak_of(splits, poses, maps, rigs, p.variants, p.frame_rate_hz, p.object_match_m)
 split.enforce_object_leak(leak, p.object_leak)
-artifacts.save_table(split.split_table(check, leak), snakemake.output.csv, snakemake.output.md)
+save_table(split.split_table(check, leak), snakemake.output.csv, snakemake.output.md)
 plotting.save(figures.split_map(splits, split.areas_from_config(p.test_areas), p.buffer_m), snakemake.output.figure)
 artifacts.SPLIT_CHECK.save(snakemake.output.check, check)

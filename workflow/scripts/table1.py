@@ -3,11 +3,12 @@
 
 from xdmap import artifacts, logs
 from xdmap.mapping.quality import table1
+from xdmap.tables import save_table, save_table_tex
 
 logs.to_file(snakemake.log[0])
 table = table1(artifacts.load_tables(artifacts.POSES, snakemake.input.poses),
                artifacts.load_tables(artifacts.SPLIT, snakemake.input.splits),
                artifacts.load_tables(artifacts.MAP, snakemake.input.maps))
-artifacts.save_table(table, snakemake.output.csv, snakemake.output.md, digits=2)
-artifacts.save_table_tex(table, snakemake.output.tex, digits=2,
+save_table(table, snakemake.output.csv, snakemake.output.md, digits=2)
+save_table_tex(table, snakemake.output.tex, digits=2,
                          caption="Sequences: length, training and evaluated frames, map elements per class")

@@ -18,11 +18,12 @@ import pandas as pd
 from matplotlib import colormaps
 
 from xdmap import io, labels
-from xdmap.artifacts import SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.poses.table import load_poses
 from xdmap.render.baselines import camera_view
+from xdmap.render.labelset import SequenceLabels, load_labels
 from xdmap.render.range_image import project_points
 from xdmap.variants import Variant
 
@@ -299,9 +300,9 @@ def build_from_files(out: str | Path, *, drive: str | Path, poses: str | Path, s
 
     raw = RawDrive.open(drive)
     seq = raw.meta.sequence
-    rendered = {"xdmap": artifacts.load_labels(labels_path, variant=params.variant, sequence=seq)}
+    rendered = {"xdmap": load_labels(labels_path, variant=params.variant, sequence=seq)}
     for path, name in zip(baseline_paths, params.baselines):
-        rendered[Variant.parse(name).method] = artifacts.load_labels(path, variant=name, sequence=seq)
+        rendered[Variant.parse(name).method] = load_labels(path, variant=name, sequence=seq)
     split_table = artifacts.SPLIT.load(split)
     shown = choose_frames(rendered["xdmap"].frames, split_table, params.frames)
     predicted = {}
@@ -311,6 +312,6 @@ def build_from_files(out: str | Path, *, drive: str | Path, poses: str | Path, s
         folder = Path(predictions) / "seed0" / seq
         predicted = read_2d(folder, frames=set(shown.tolist()))
         log.info("browser %s: 2D predictions of %d of the %d frames shown (%s)", seq, len(predicted), len(shown), folder)
-    loaded = artifacts.load_poses(poses)
+    loaded = load_poses(poses)
     return build_browser(out, raw, loaded.track, rendered, artifacts.MAP.load(map_table), split_table, loaded.table,
                          test_areas, shown, predicted, params)

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 
+import pandas as pd
+
 from xdmap import io
 from xdmap.artifacts import ArtifactError, RecordArtifact, check_keys, regular_file
 from xdmap.learn.data import Normalisation
@@ -117,3 +119,10 @@ def load_model_metrics(path: str | Path, **expect: str) -> tuple[ModelMetrics, s
     except (KeyError, TypeError, ValueError) as err:
         raise ArtifactError(path, "counts", "per-frame confusion (and panoptic) counts per seed", repr(err)) from err
     return ModelMetrics(keys["task"], keys["variant"], counts, record["summary"]), record["reference_variant"]
+
+
+def save_loss_curve(path: str | Path, history: list[dict]) -> None:
+    """loss.csv: step, loss, lr per training step. The wall time stays in the job's log and
+    benchmark: in a result file it would make two runs of one config differ."""
+    with io.atomic_path(path) as tmp:
+        pd.DataFrame(history, columns=["step", "loss", "lr"]).to_csv(tmp, index=False)

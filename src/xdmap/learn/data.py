@@ -28,9 +28,10 @@ import numpy as np
 import pandas as pd
 
 from xdmap import labels
-from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.render.inputs import NetworkInputs
+from xdmap.render.labelset import SequenceLabels
 from xdmap.split import TRAIN
 
 log = logging.getLogger(__name__)

@@ -8,11 +8,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from xdmap import labels, plotting
-from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.learn import predictions
 from xdmap.learn.data import evaluated_frames
 from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.render.inputs import NetworkInputs
+from xdmap.render.labelset import SequenceLabels
 from xdmap.render.range_image import project_points
 
 

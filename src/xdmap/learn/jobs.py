@@ -11,6 +11,7 @@ from pathlib import Path
 from xdmap import artifacts, io, plotting
 from xdmap.drive import RawDrive
 from xdmap.learn import checkpoint, experiments, predictions
+from xdmap.learn.checkpoint import save_loss_curve
 from xdmap.learn.data import AugmentParams
 from xdmap.learn.diagnostics import PredictionDiagnostics, log_lines
 from xdmap.learn.experiments import ModelMetrics
@@ -18,6 +19,10 @@ from xdmap.learn.models import InferenceParams, load, resolve_device
 from xdmap.learn.run import SequenceData, evaluate_models, model_seed, train_model, training_diagnostics
 from xdmap.learn.train import TrainParams, loss_curve_figure
 from xdmap.metrics.scores import seed_summary
+from xdmap.poses.table import load_poses
+from xdmap.render.inputs import load_inputs
+from xdmap.render.labelset import load_labels
+from xdmap.tables import save_table, save_table_tex
 from xdmap.variants import Variant
 
 log = logging.getLogger(__name__)
@@ -27,12 +32,12 @@ def load_sequences(inputs: list, labels: list, splits: list, drives: list | None
                    poses: list | None = None, variant: str | None = None) -> list[SequenceData]:
     """The SequenceData of every sequence, paired by the sequence each file records, in the
     order of the inputs."""
-    ins = artifacts.by_sequence((i.sequence, i) for i in map(artifacts.load_inputs, inputs))
+    ins = artifacts.by_sequence((i.sequence, i) for i in map(load_inputs, inputs))
     expect = {} if variant is None else {"variant": variant}
-    lab = artifacts.by_sequence((x.sequence, x) for x in (artifacts.load_labels(p, **expect) for p in labels))
+    lab = artifacts.by_sequence((x.sequence, x) for x in (load_labels(p, **expect) for p in labels))
     spl = artifacts.load_tables(artifacts.SPLIT, splits)
     drv = artifacts.by_sequence((d.meta.sequence, d) for d in map(RawDrive.open, drives or []))
-    trk = artifacts.by_sequence((p.sequence, p.track) for p in map(artifacts.load_poses, poses or []))
+    trk = artifacts.by_sequence((p.sequence, p.track) for p in map(load_poses, poses or []))
     for name, part in (("labels", lab), ("splits", spl)) + ((("drives", drv), ("poses", trk)) if drives else ()):
         if set(part) != set(ins):
             raise ValueError(f"{name}: sequences {sorted(part)} differ from the inputs' {sorted(ins)}")
@@ -60,7 +65,7 @@ def train_job(task: str, variant: str, seed_index: int, *, training: dict, maste
                                  "crop_columns": section.get("crop_columns", 0),
                                  "model": section["model"], "training_frames": trained.n_samples,
                                  "sequences": [s.labels.sequence for s in seqs]})
-    artifacts.save_loss_curve(out["curve_csv"], trained.history)
+    save_loss_curve(out["curve_csv"], trained.history)
     plotting.save(loss_curve_figure(trained.history, f"{task} {variant} seed {seed_index}"), out["curve_png"])
     checkpoint.save_model(out["model"], trained.model, task, variant, seed_index, section["model"])
     state.unlink(missing_ok=True)
@@ -122,10 +127,10 @@ def tables_job(metric_paths: list, training: dict, out: dict[str, str]) -> None:
     for name, build, ref in (("table2", experiments.table2, "truth"), ("table2_protocol", experiments.table2, "protocol"),
                              ("table3", experiments.table3, "truth"), ("table3_protocol", experiments.table3, "protocol")):
         table = build(metrics, ref)
-        artifacts.save_table(table, out[f"{name}_csv"], out[f"{name}_md"], digits=1)
-        artifacts.save_table_tex(table, out[f"{name}_tex"], digits=1, caption=f"{name}: ours beside the paper's; {note}")
+        save_table(table, out[f"{name}_csv"], out[f"{name}_md"], digits=1)
+        save_table_tex(table, out[f"{name}_tex"], digits=1, caption=f"{name}: ours beside the paper's; {note}")
     claims = experiments.claims_table(metrics, "truth", training["bootstrap_samples"])
-    artifacts.save_table(claims, out["claims_csv"], out["claims_md"], digits=1)
+    save_table(claims, out["claims_csv"], out["claims_md"], digits=1)
 
 
 def prediction_figures_job(shown: list[str], prediction_dirs_2d: list[str], prediction_dir_3d: str | None,
@@ -146,9 +151,9 @@ def prediction_figures_job(shown: list[str], prediction_dirs_2d: list[str], pred
     if seq is None:
         raise ValueError(f"prediction figures: no sequence of {sorted(splits_by)} has an evaluated frame")
     drive = next(d for d in map(RawDrive.open, drives) if d.meta.sequence == seq)
-    track = next(p.track for p in map(artifacts.load_poses, poses) if p.sequence == seq)
-    ins = next(i for i in map(artifacts.load_inputs, inputs) if i.sequence == seq)
-    pseudo = [lab for lab in map(artifacts.load_labels, labels) if lab.sequence == seq]
+    track = next(p.track for p in map(load_poses, poses) if p.sequence == seq)
+    ins = next(i for i in map(load_inputs, inputs) if i.sequence == seq)
+    pseudo = [lab for lab in map(load_labels, labels) if lab.sequence == seq]
     pseudo.sort(key=lambda lab: shown.index(lab.variant))
     panels, bev = prediction_figures(drive, track, splits_by[seq], ins, pseudo,
                                      {v: str(Path(d) / "seed0" / seq) for v, d in dirs.items()},

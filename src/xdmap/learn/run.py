@@ -26,7 +26,6 @@ import numpy as np
 import pandas as pd
 
 from xdmap import labels, seeding
-from xdmap.artifacts import NetworkInputs, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.learn import data
 from xdmap.learn.data import AugmentParams, PointSet, RangeSet, TrainingDataError
@@ -37,6 +36,8 @@ from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.scores import FrameCounts
 from xdmap.metrics.semantic import ConfusionMatrix
 from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.render.inputs import NetworkInputs
+from xdmap.render.labelset import SequenceLabels
 from xdmap.render.range_image import project_points
 from xdmap.split import TRAIN
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from xdmap import io
-from xdmap.artifacts import SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.formats import coco_panoptic, semantickitti
+from xdmap.render.labelset import SequenceLabels
 
 
 def export_labels(out_dir: str | Path, drive: RawDrive, rendered: SequenceLabels) -> None:

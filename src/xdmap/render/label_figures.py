@@ -8,9 +8,9 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from xdmap import figures, plotting
-from xdmap.artifacts import SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.render.labelset import SequenceLabels
 from xdmap.render.range_image import project_points
 from xdmap.variants import Variant
 

@@ -10,19 +10,79 @@ Sequences are pooled by summing the counts (:meth:`LabelQuality.pooled`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
 from xdmap import labels
-from xdmap.artifacts import CONFUSIONS, LabelQuality, SequenceLabels
+from xdmap.artifacts import ArtifactError, RecordArtifact
 from xdmap.drive import RawDrive
 from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.semantic import ConfusionMatrix
 from xdmap.motion import PoseTrack, scan_at_reference
 from xdmap.render.baselines import camera_view
+from xdmap.render.labelset import SequenceLabels
 from xdmap.render.range_image import project_points
 from xdmap.render.xdmap_labels import within_range
 from xdmap.variants import Variant
+
+
+CONFUSIONS = ("cm2d", "cm2d_fov", "cm2d_undilated", "cm2d_fov_undilated", "cm3d", "cm2d_range", "cm3d_range")
+"""2D all around, 2D inside the camera view, 2D without the dilation all around and in view
+(XD-MAP only), 3D, and 2D and 3D within the variant's range tau."""
+
+
+@dataclass(eq=False)
+class LabelQuality:
+    """Confusion matrices (CONFUSIONS; the undilated ones None for baselines) and panoptic counts of
+    one variant's labels against the truth. Pooling sums the counts."""
+
+    confusion: dict[str, ConfusionMatrix | None]
+    panoptic: PanopticQuality
+
+    @staticmethod
+    def pooled(parts: list["LabelQuality"]) -> "LabelQuality":
+        confusion = {}
+        for name in CONFUSIONS:
+            cms = [p.confusion[name] for p in parts if p.confusion[name] is not None]
+            confusion[name] = ConfusionMatrix(counts=np.sum([c.counts for c in cms], axis=0),
+                                              missed=np.sum([c.missed for c in cms], axis=0)) if cms else None
+        pq = PanopticQuality(min_points=parts[0].panoptic.min_points)
+        for k in ("tp", "fp", "fn", "iou_sum"):
+            for c in pq.classes:
+                getattr(pq, k)[c] = sum(getattr(p.panoptic, k)[c] for p in parts)
+        return LabelQuality(confusion, pq)
+
+
+_LABEL_QUALITY = RecordArtifact("label_quality", (*CONFUSIONS, "pq"), keys=("variant", "sequence"))
+
+
+def save_label_quality(path: str | Path, quality: LabelQuality, variant: str, sequence: str) -> None:
+    record = {name: None if cm is None else {"counts": cm.counts.tolist(), "missed": cm.missed.tolist()}
+              for name, cm in quality.confusion.items()}
+    pq = quality.panoptic
+    record["pq"] = {"min_points": pq.min_points, **{k: {str(c): float(v) for c, v in getattr(pq, k).items()}
+                                                    for k in ("tp", "fp", "fn", "iou_sum")}}
+    _LABEL_QUALITY.save(path, record, variant=variant, sequence=sequence)
+
+
+def load_label_quality(path: str | Path) -> tuple[dict[str, str], LabelQuality]:
+    """(identity {variant, sequence}, the quality)."""
+    keys, record = _LABEL_QUALITY.load_keyed(path)
+    try:
+        confusion = {name: None if record[name] is None else
+                     ConfusionMatrix(counts=np.asarray(record[name]["counts"], np.int64),
+                                     missed=np.asarray(record[name]["missed"], np.int64)) for name in CONFUSIONS}
+        pq = PanopticQuality(min_points=int(record["pq"]["min_points"]))
+        for k in ("tp", "fp", "fn", "iou_sum"):
+            for c in pq.classes:
+                getattr(pq, k)[c] = float(record["pq"][k][str(c)])
+    except (KeyError, TypeError, ValueError) as err:
+        raise ArtifactError(path, "cm*/pq", "confusion counts and panoptic counts per class", repr(err)) from err
+    return keys, LabelQuality(confusion, pq)
+
 
 
 def label_quality(drive: RawDrive, rendered: SequenceLabels, track: PoseTrack,

@@ -20,10 +20,10 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from xdmap.artifacts import NetworkInputs
 from xdmap.drive import RawDrive
 from xdmap.geometry.spherical import SphericalLidar
 from xdmap.motion import PoseTrack, scan_at_reference
+from xdmap.render.inputs import NetworkInputs
 
 SUBPIXEL_BITS = 8
 

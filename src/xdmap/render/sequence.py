@@ -5,7 +5,7 @@ evaluated test frame (architecture section 6, :func:`xdmap.split.frames_used`). 
 is deskewed to the trigger pose (motion compensation on) or used as measured (off), and
 labelled by XD-MAP (the map within the variant's range tau) or a baseline (the frame's
 detections, camera view only; the range does not apply to them). The result is an
-:class:`xdmap.artifacts.SequenceLabels` (labels.npz), written a frame at a time.
+:class:`xdmap.render.labelset.SequenceLabels` (labels.npz), written a frame at a time.
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ import pandas as pd
 from tqdm import tqdm
 
 from xdmap import artifacts
-from xdmap.artifacts import FrameLabels, SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.mapping.empty import refuse_empty
 from xdmap.motion import PoseTrack, scan_at_reference
 from xdmap.parallel import even_part
 from xdmap.render.baselines import BaselineParams, render_baseline
+from xdmap.render.labelset import FrameLabels, SequenceLabels, load_labels
 from xdmap.render.range_image import project_points
 from xdmap.render.xdmap_labels import LabelParams, render_xdmap
 from xdmap.split import frames_used
@@ -64,7 +64,7 @@ def render_frames(drive: RawDrive, variant: Variant, table: pd.DataFrame, detect
                   track: PoseTrack, split: pd.DataFrame, params: RenderParams = RenderParams(),
                   part: tuple[int, int] | None = None) -> Iterator[tuple[int, FrameLabels]]:
     """(frame, labels) of every frame the variant uses (or of part ``(i, n)`` of them), in order, one
-    at a time (a writer streams them: artifacts.write_labels); table: the map (artifacts.MAP),
+    at a time (a writer streams them: write_labels); table: the map (artifacts.MAP),
     split: this sequence's. Each frame's labels depend on that frame alone."""
     meta = drive.meta
     if variant.method == "xdmap":
@@ -98,10 +98,10 @@ def render_frames(drive: RawDrive, variant: Variant, table: pd.DataFrame, detect
 def joined_parts(drive: RawDrive, variant: Variant, split: pd.DataFrame, parts: list[str | Path]
                  ) -> Iterator[tuple[int, FrameLabels]]:
     """(frame, labels) of the variant's frames, in order, read from the labels.npz of its parts
-    (rule render_labels_part) a frame at a time: written by artifacts.write_labels, the bytes of one
+    (rule render_labels_part) a frame at a time: written by write_labels, the bytes of one
     whole render. Parts of another variant, sequence or image shape, or that do not hold each of the
     variant's frames once, are an ArtifactError naming the part."""
-    loaded = [artifacts.load_labels(p, variant=variant.name, sequence=drive.meta.sequence) for p in parts]
+    loaded = [load_labels(p, variant=variant.name, sequence=drive.meta.sequence) for p in parts]
     expected = label_frames(drive, variant, split)
     held = np.concatenate([lab.frames for lab in loaded]) if loaded else np.zeros(0, np.int64)
     for path, lab in zip(parts, loaded):

@@ -19,14 +19,19 @@ Unused parameters are NaN. Moving cars have NaN position: they move (see ``movin
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import yaml
 from scipy.spatial import cKDTree
 
-from xdmap import labels
+from xdmap import io, labels
+from xdmap.artifacts import ArtifactError
 from xdmap.sim import polyline
 
 log = logging.getLogger(__name__)
@@ -95,6 +100,57 @@ class City:
 
     def node_index(self, i: int, j: int) -> int:
         return int(i * self.params.ny + j)
+
+    def save(self, folder: str | Path) -> None:
+        """The city folder, atomically: city.yaml (its name and parameters: loading needs no
+        config) and its tables as Parquet."""
+        roads = pd.concat([pd.DataFrame({"edge": e, "k": np.arange(len(p)), "x": p[:, 0], "y": p[:, 1]})
+                           for e, p in sorted(self.polylines.items())], ignore_index=True)
+        parts = {"nodes": self.nodes, "edges": self.edges, "roads": roads, "objects": self.objects,
+                 "moving": self.moving}
+        params = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self.params).items()}
+        with io.atomic_dir(folder) as tmp:
+            io.save_yaml(tmp / "city.yaml", {"artifact": "city", "name": self.name, "params": params})
+            for name, table in parts.items():
+                io.save_parquet(tmp / f"{name}.parquet", table[list(_CITY_TABLES[name])])
+
+    @staticmethod
+    def load(folder: str | Path) -> "City":
+        """A city folder written by :meth:`save`, checked (ArtifactError naming the file and field)."""
+        folder = Path(folder)
+        try:
+            meta = yaml.safe_load((folder / "city.yaml").read_text())
+        except (OSError, yaml.YAMLError) as err:
+            raise ArtifactError(folder / "city.yaml", "file", "the city's name and parameters (YAML)", str(err)) from err
+        if not isinstance(meta, dict) or meta.get("artifact") != "city":
+            raise ArtifactError(folder / "city.yaml", "artifact", "a city artifact", repr(meta))
+        try:
+            params = CityParams(**{**meta["params"], "building_height_m": tuple(meta["params"]["building_height_m"])})
+        except (KeyError, TypeError) as err:
+            raise ArtifactError(folder / "city.yaml", "params", "every CityParams field", repr(err)) from err
+        read = {}
+        for name, columns in _CITY_TABLES.items():
+            path = folder / f"{name}.parquet"
+            try:
+                read[name] = pd.read_parquet(path)
+            except (OSError, pa.ArrowException) as err:
+                raise ArtifactError(path, "file", f"the city's {name} table", str(err)) from err
+            missing = [c for c in columns if c not in read[name].columns]
+            if missing:
+                raise ArtifactError(path, missing[0], f"the columns {list(columns)}", "missing")
+        polylines = {int(e): g.sort_values("k")[["x", "y"]].to_numpy() for e, g in read["roads"].groupby("edge")}
+        return City(str(meta["name"]), params, read["nodes"], read["edges"], polylines, read["objects"],
+                    read["moving"])
+
+
+_CITY_TABLES = {
+    "nodes": ("node", "i", "j", "x", "y"),
+    "edges": ("edge", "a", "b", "length"),
+    "roads": ("edge", "k", "x", "y"),
+    "objects": ("id", "kind", "label", "instance", "shape", "x", "y", "z", "radius", "height", "width", "length", "yaw"),
+    "moving": ("id", "edge", "s0", "speed", "direction", "length", "width", "height"),
+}
+"""The city folder's tables (``{name}.parquet``) and the columns each holds."""
 
 
 def build_city(name: str, params: CityParams, rng: np.random.Generator) -> City:

@@ -24,6 +24,7 @@ import yaml
 
 from xdmap.config import ConfigError
 from xdmap.learn.experiments import METRICS
+from xdmap.tables import save_table
 
 _BUDGET = re.compile(r"x(\d+)(?:p(\d+))?")
 HEADLINE = {task: metric for _, (task, metric) in METRICS.items()}
@@ -191,7 +192,7 @@ def _trained_steps(path: str, task: str, variant: str) -> int:
 
 def table_job(metric_paths: list[str], train_configs: list[str], order: tuple[str, ...], out: dict[str, str]) -> None:
     """Rule learning_curves: the table (one row per point), the ordering per budget and the figure."""
-    from xdmap import artifacts, plotting
+    from xdmap import plotting
     from xdmap.learn import checkpoint
 
     if len(metric_paths) != len(train_configs):
@@ -204,6 +205,6 @@ def table_job(metric_paths: list[str], train_configs: list[str], order: tuple[st
         points.append({"task": m.task, "variant": m.variant, "budget": budget, "steps": steps,
                        "summary": m.summary["truth"]})
     table = curve_rows(points)
-    artifacts.save_table(table, out["table_csv"], out["table_md"], digits=1)
-    artifacts.save_table(ordering(table, order), out["ordering_csv"], out["ordering_md"], digits=1)
+    save_table(table, out["table_csv"], out["table_md"], digits=1)
+    save_table(ordering(table, order), out["ordering_csv"], out["ordering_md"], digits=1)
     plotting.save(figure(table), out["figure"])

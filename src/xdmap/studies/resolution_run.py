@@ -16,7 +16,6 @@ import numpy as np
 import pandas as pd
 
 from xdmap import seeding
-from xdmap.artifacts import SequenceLabels
 from xdmap.drive import RawDrive
 from xdmap.learn import data
 from xdmap.learn.data import AugmentParams
@@ -24,6 +23,7 @@ from xdmap.learn.run import SequenceData, model_seed, train_model
 from xdmap.learn.train import TrainParams
 from xdmap.mapping.build import MapParams, build_map
 from xdmap.motion import PoseTrack
+from xdmap.render.labelset import SequenceLabels
 from xdmap.render.range_image import sequence_inputs
 from xdmap.render.sequence import RenderParams, render_sequence
 from xdmap.sim import sensors as sim_sensors

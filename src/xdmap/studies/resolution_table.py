@@ -25,14 +25,15 @@ from matplotlib.figure import Figure
 
 from xdmap import artifacts, labels, plotting
 from xdmap import workflow as targets
-from xdmap.artifacts import LabelQuality
 from xdmap.drive import RawDrive
 from xdmap.learn.train import TrainParams
 from xdmap.mapping.quality import summarise as map_summary
 from xdmap.render.breakdown import distance_table
 from xdmap.render.quality import quality_row
+from xdmap.render.quality import LabelQuality, load_label_quality
 from xdmap.split import TRAIN
 from xdmap.studies.resolution import SUMMARY, TIMED_STEPS, TIMING, TRAINING_COST, Lidar
+from xdmap.tables import save_table
 from xdmap.variants import TASKS
 
 QUALITY = ("2d", "2d_undilated", "2d_fov", "2d_fov_undilated", "2d_range", "3d", "3d_range")
@@ -66,7 +67,7 @@ def summary_job(lidar: str, drive: str, quality: str, counts: str, errors: str, 
                 costs: list[str]) -> tuple[dict, dict]:
     """(identity {lidar, variant, sequence}, SUMMARY record) of one resolution's result files,
     each checked to be of this resolution, variant and sequence."""
-    keys, q = artifacts.load_label_quality(quality)
+    keys, q = load_label_quality(quality)
     seq, variant = keys["sequence"], keys["variant"]
     raw = RawDrive.open(drive)
     if raw.meta.sequence != seq:
@@ -173,6 +174,6 @@ def study_figure(by_distance: pd.DataFrame, order: list[str]) -> Figure:
 
 def save_study(table: pd.DataFrame, by_distance: pd.DataFrame, order: list[str], out: dict[str, str]) -> None:
     """Write the tables (CSV and Markdown) and the figure; out: csv, md, distance_csv, distance_md, figure."""
-    artifacts.save_table(table, out["csv"], out["md"], digits=2)
-    artifacts.save_table(by_distance, out["distance_csv"], out["distance_md"], digits=1)
+    save_table(table, out["csv"], out["md"], digits=2)
+    save_table(by_distance, out["distance_csv"], out["distance_md"], digits=1)
     plotting.save(study_figure(by_distance, order), out["figure"])
