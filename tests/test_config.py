@@ -261,13 +261,6 @@ def test_test_areas_may_name_the_world_of_imported_drives_and_training_needs_one
         validate_config(cfg)
 
 
-def test_kitti360_rate_is_the_importers():
-    from xdmap.config import KITTI360_RATE_HZ
-    from xdmap.drive.kitti360 import FRAME_RATE_HZ
-
-    assert KITTI360_RATE_HZ == FRAME_RATE_HZ
-
-
 _OFF_ROUTE = [[-10, 60], [10, 60], [10, 80], [-10, 80]]  # round junction (0, 1), which no ci route drives
 
 

@@ -14,8 +14,13 @@ from scipy.spatial.transform import Rotation
 
 import kitti360_fixture as kf
 from xdmap import artifacts, labels
-from xdmap.drive import kitti360 as k360
-from xdmap.drive.kitti360 import Kitti360Error, import_kitti360
+from xdmap.drive.kitti360.__main__ import main
+from xdmap.drive.kitti360.boxes import BOX_CLASSES, read_boxes
+from xdmap.drive.kitti360.calibration import Calibration, read_calibration
+from xdmap.drive.kitti360.importer import GNSS_MARGIN_S, import_kitti360
+from xdmap.drive.kitti360.layout import Kitti360Error
+from xdmap.drive.kitti360.oxts import OXTS_FIELDS, SIGMA_TILT_RAD, SIGMA_VEL_FLOOR_MPS, SIGMA_XY_FLOOR_M, body_velocity
+from xdmap.drive.kitti360.velodyne import DEFAULT_COLUMNS, sweep_period
 from xdmap.drive.reader import RawDrive
 from xdmap.drive.validate import validate_drive
 from xdmap.geometry import se3
@@ -97,7 +102,7 @@ def test_point_times_follow_the_azimuth_within_the_sweep(imported, source):
 
 def test_rings_and_columns(imported, source):
     _, drive = imported
-    assert drive.meta.lidar.shape == (64, k360.DEFAULT_COLUMNS)
+    assert drive.meta.lidar.shape == (64, DEFAULT_COLUMNS)
     np.testing.assert_allclose(drive.meta.lidar.elevations_deg, kf.HDL64E)
     for frame in (2, 10):
         scan, truth = drive.scan(frame), source.points[frame]
@@ -133,7 +138,7 @@ def test_a_projection_centre_off_the_rectified_frame_moves_the_camera():
     """P_rect = [K | K b]: the projection centre sits at -b in rectified coordinates."""
     K = kf.P_RECT_00[:, :3]
     b = np.array([-0.5, 0.0, 0.0])
-    calib = k360.Calibration(kf.T_POSE_CAM00, kf.T_VELO_CAM00, kf.R_RECT_00, np.column_stack([K, K @ b]), (1408, 376))
+    calib = Calibration(kf.T_POSE_CAM00, kf.T_VELO_CAM00, kf.R_RECT_00, np.column_stack([K, K @ b]), (1408, 376))
     X = np.array([2.0, 1.0, 9.0])  # in rectified coordinates
     cam = se3.apply(se3.inverse(calib.T_vehicle_camera) @ F @ kf.T_POSE_CAM00, kf.R_RECT_00.T @ X)
     np.testing.assert_allclose(cam, X + b, atol=1e-12)
@@ -172,7 +177,7 @@ def test_the_devkits_calibration_loaders_read_what_the_importer_reads(source):
     from kitti360scripts.devkits.commons.loadCalibration import (loadCalibrationCameraToPose,
                                                                   loadCalibrationRigid, loadPerspectiveIntrinsic)
 
-    calib = k360.read_calibration(source.root)
+    calib = read_calibration(source.root)
     cal = source.root / "calibration"
     np.testing.assert_allclose(loadCalibrationCameraToPose(str(cal / "calib_cam_to_pose.txt"))["image_00"],
                                calib.T_pose_cam00, atol=1e-9)  # projected onto SO(3): the file has 10 digits
@@ -215,22 +220,22 @@ def test_the_devkits_box_parser_reads_what_the_importer_reads(imported, source, 
 
     _, drive = imported
     devkit = Annotation3D(labelDir=str(source.root / "data_3d_bboxes"), sequence=kf.DRIVE)
-    ours = k360.read_boxes(source.root, f"data_3d_bboxes/train/{kf.DRIVE}.xml")
+    ours = read_boxes(source.root, f"data_3d_bboxes/train/{kf.DRIVE}.xml")
     assert devkit.num_bbox == len(ours) == 8
     for box in ours:
         label = kittiId2label[box["semanticId"]]
         obj = devkit.objects[local2global(label.id, box["instanceId"])][box["timestamp"]]
         np.testing.assert_allclose(obj.vertices, box["vertices"], atol=1e-9)
         assert (obj.start_frame, obj.end_frame) == (box["start_frame"], box["end_frame"])
-        if box["semanticId"] in k360.BOX_CLASSES:
-            assert k360.BOX_CLASSES[box["semanticId"]][1:] == (label.name, label.id)
+        if box["semanticId"] in BOX_CLASSES:
+            assert BOX_CLASSES[box["semanticId"]][1:] == (label.name, label.id)
         # the devkit's 12 lines are true edges: each joins vertices that differ along one box axis
         local = (obj.vertices - obj.T) @ np.linalg.inv(obj.R).T
         for a, b in KITTI360Bbox3D().lines:
             assert np.count_nonzero(np.abs(local[a] - local[b]) > 1e-6) == 1, (box["tag"], a, b)
     truth = drive.truth_objects()
     expected = {local2global(kittiId2label[b["semanticId"]].id, b["instanceId"]) for b in ours
-                if b["semanticId"] in k360.BOX_CLASSES and b["timestamp"] == -1 and b["start_frame"] <= 10}
+                if b["semanticId"] in BOX_CLASSES and b["timestamp"] == -1 and b["start_frame"] <= 10}
     assert set(truth["instance"]) == expected
 
 
@@ -325,7 +330,7 @@ def test_gnss_fixes_lie_on_the_poses(imported, source):
     assert np.linalg.norm(gnss[["x", "y", "z"]].to_numpy() - true, axis=1).max() < 0.01
     assert report.gnss.pairs == 7 and report.gnss.rms_m < 0.005  # OXTS samples inside the posed span
     assert abs(se3.yaw_of(report.gnss.T) - kf.ALIGN_YAW) < 1e-3
-    assert np.all(gnss["sigma_xy"] == k360.SIGMA_XY_FLOOR_M) and np.all(gnss["sigma_z"] == 2 * k360.SIGMA_XY_FLOOR_M)
+    assert np.all(gnss["sigma_xy"] == SIGMA_XY_FLOOR_M) and np.all(gnss["sigma_z"] == 2 * SIGMA_XY_FLOOR_M)
 
 
 def test_odometry_increments_are_the_true_motion(imported, source):
@@ -341,7 +346,7 @@ def test_odometry_increments_are_the_true_motion(imported, source):
     err_t, err_r = se3.relative_error(rel, true)
     assert err_t.max() < 1e-6 and err_r.max() < 1e-8
     assert np.abs(odo["dx"] - 0.8).max() < 1e-3  # 8 m/s for 0.1 s
-    np.testing.assert_allclose(odo["sigma_trans"], k360.SIGMA_VEL_FLOOR_MPS * 0.1)
+    np.testing.assert_allclose(odo["sigma_trans"], SIGMA_VEL_FLOOR_MPS * 0.1)
     np.testing.assert_allclose(odo["sigma_rot"], np.radians(0.2) * 0.1)
 
 
@@ -353,7 +358,7 @@ def test_the_attitude_is_the_oxts_tilt(imported, source):
     _, pitch, roll = Rotation.from_matrix(source.T_world_vehicle(att["t"].to_numpy())[:, :3, :3]).as_euler("ZYX").T
     np.testing.assert_allclose(att["roll"], roll, atol=1e-9)
     np.testing.assert_allclose(att["pitch"], pitch, atol=1e-9)
-    assert np.all(att["sigma"] == k360.SIGMA_TILT_RAD) and np.all(np.abs(roll) > 0.005)  # the fixture drives tilted
+    assert np.all(att["sigma"] == SIGMA_TILT_RAD) and np.all(np.abs(roll) > 0.005)  # the fixture drives tilted
 
 
 def test_truth_objects_sit_at_the_boxes_with_our_classes(imported, source):
@@ -401,7 +406,7 @@ def test_oxts_under_data_poses_and_a_frame_range(copy, tmp_path, source):
     assert report.frames.tolist() == [3, 4, 5, 6] and report.interpolated.tolist() == [False, False, True, False]
     drive = RawDrive.open(tmp_path / "part", deep=True)
     assert len(drive.truth_objects()) == 4
-    assert drive.gnss["t"].iloc[0] >= source.frame_t[3] - k360.GNSS_MARGIN_S
+    assert drive.gnss["t"].iloc[0] >= source.frame_t[3] - GNSS_MARGIN_S
 
 
 def test_no_box_xml_writes_no_truth(copy, tmp_path):
@@ -412,8 +417,8 @@ def test_no_box_xml_writes_no_truth(copy, tmp_path):
 
 
 def test_sweep_period_shrinks_to_the_shortest_trigger_interval():
-    assert k360.sweep_period(np.array([0.0, 0.1, 0.2, 0.3])) == 0.1
-    assert k360.sweep_period(np.array([0.0, 0.1, 0.199, 0.3])) == pytest.approx(0.099)
+    assert sweep_period(np.array([0.0, 0.1, 0.2, 0.3])) == 0.1
+    assert sweep_period(np.array([0.0, 0.1, 0.199, 0.3])) == pytest.approx(0.099)
 
 
 def test_twist_exponential_and_level_velocity():
@@ -423,12 +428,12 @@ def test_twist_exponential_and_level_velocity():
         xi = np.zeros((4, 4))
         xi[:3, :3] = np.array([[0, -w[k, 2], w[k, 1]], [w[k, 2], 0, -w[k, 0]], [-w[k, 1], w[k, 0], 0]])
         xi[:3, 3] = v[k]
-        np.testing.assert_allclose(k360.se3_exp(v[k:k + 1], w[k:k + 1])[0], expm(xi), atol=1e-12)
-    np.testing.assert_allclose(k360.se3_exp(v[:1], np.zeros((1, 3)))[0, :3, 3], v[0], atol=1e-15)
+        np.testing.assert_allclose(se3.exp(v[k:k + 1], w[k:k + 1])[0], expm(xi), atol=1e-12)
+    np.testing.assert_allclose(se3.exp(v[:1], np.zeros((1, 3)))[0, :3, 3], v[0], atol=1e-15)
     # pitched 5 deg nose down driving along the slope: the level velocity has a downward part
     oxts = pd.DataFrame({"roll": [0.0], "pitch": [np.radians(5.0)], "vf": [np.cos(np.radians(5.0))], "vl": [0.0],
                          "vu": [-np.sin(np.radians(5.0))]})
-    np.testing.assert_allclose(k360.body_velocity(oxts)[0], [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(body_velocity(oxts)[0], [1.0, 0.0, 0.0], atol=1e-12)
 
 
 # --------------------------------------------------------------------------- refusals
@@ -468,7 +473,7 @@ def _rotate_oxts(root: Path) -> None:
     """Every OXTS packet's body rates and velocities as if its body frame were the pose frame (x forward,
     y right, z down): y and z components negated."""
     folder = root / f"data_poses_oxts/{kf.DRIVE}/oxts/data"
-    names = list(k360.OXTS_FIELDS)
+    names = list(OXTS_FIELDS)
     for path in sorted(folder.iterdir()):
         tokens = path.read_text().split()
         for name in ("vl", "vu", "wy", "wz", "wl", "wu"):
@@ -554,7 +559,7 @@ def test_cam_to_velo_in_three_lines_of_four_is_read_as_the_devkit_reads_it(copy,
     path = copy / "calibration/calib_cam_to_velo.txt"
     values = path.read_text().split()
     path.write_text("\n".join(" ".join(values[4 * k:4 * k + 4]) for k in range(3)) + "\n")
-    np.testing.assert_allclose(k360.read_calibration(copy).T_velo_cam00, kf.T_VELO_CAM00, atol=1e-9)
+    np.testing.assert_allclose(read_calibration(copy).T_velo_cam00, kf.T_VELO_CAM00, atol=1e-9)
 
 
 def test_the_odometry_agrees_with_the_poses(imported):
@@ -576,8 +581,8 @@ def test_the_numbers_of_the_readmes_smoke_procedure(imported):
 
 def test_command_line(source, tmp_path, capsys):
     out = tmp_path / "cli"
-    assert k360.main([str(source.root), kf.DRIVE, str(out), "--sequence", "cli", "--first", "4", "--last", "6"]) == 0
+    assert main([str(source.root), kf.DRIVE, str(out), "--sequence", "cli", "--first", "4", "--last", "6"]) == 0
     assert RawDrive.open(out, deep=True).frames["frame"].tolist() == [4, 5, 6]
     assert "wrote 3 frames" in capsys.readouterr().out
-    assert k360.main([str(tmp_path / "nowhere"), kf.DRIVE, str(tmp_path / "x"), "--sequence", "x"]) == 1
+    assert main([str(tmp_path / "nowhere"), kf.DRIVE, str(tmp_path / "x"), "--sequence", "x"]) == 1
     assert "calibration/calib_cam_to_pose.txt: field '<file>'" in capsys.readouterr().err

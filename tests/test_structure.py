@@ -87,8 +87,8 @@ def test_the_import_graph_reads_imports_inside_functions():
 LAYERS = {
     "xdmap": 0, "io": 0, "labels": 0, "logs": 0, "seeding": 0, "parallel": 0, "tables": 0, "variants": 0,
     "geometry": 0,
-    "formats": 1, "metrics": 1, "config": 1, "motion": 1, "plotting": 1, "artifacts": 1,
-    "drive": 2,
+    "formats": 1, "metrics": 1, "motion": 1, "plotting": 1, "artifacts": 1,
+    "drive": 2, "config": 2,
     "workflow": 3,
     "sim": 4, "detect": 5, "poses": 5, "split": 5, "mapping": 6, "render": 7, "figures": 7,
     "learn": 8, "studies": 9, "browser": 9, "resources": 10,
@@ -159,6 +159,14 @@ def test_the_detector_the_range_image_and_the_split_load_neither_the_simulator_n
     loaded = _loaded_xdmap_modules(module)
     assert module in loaded
     assert [m for m in loaded if m.startswith(("xdmap.sim", "xdmap.metrics"))] == []
+
+
+def test_the_kitti360_layout_the_dag_reads_is_pure_paths():
+    """The Snakefile's helpers read a download's layout (xdmap.workflow, xdmap.resources): that
+    loads neither the importer's parsers nor the drive's reader, validator and writer."""
+    loaded = _loaded_xdmap_modules("xdmap.drive.kitti360.layout")
+    assert [m for m in loaded if m.startswith("xdmap.drive")] == [
+        "xdmap.drive", "xdmap.drive.format", "xdmap.drive.kitti360", "xdmap.drive.kitti360.layout"]
 
 
 def test_the_installed_package_validates_configs_outside_the_checkout(tmp_path):

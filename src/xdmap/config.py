@@ -24,11 +24,9 @@ import numpy as np
 import yaml
 
 from xdmap import io
+from xdmap.drive.kitti360.layout import FRAME_RATE_HZ as KITTI360_RATE_HZ
 from xdmap.geometry import polygons
 from xdmap.variants import TASKS, Variant
-
-KITTI360_RATE_HZ = 10.0
-"""KITTI-360's scan rate (xdmap.drive.kitti360.FRAME_RATE_HZ; a test keeps them equal)."""
 
 PAPER_BUFFER_M = 100.0
 """The paper's split buffer (m); a shorter split.buffer_m needs split.allow_train_near_test."""

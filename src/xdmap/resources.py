@@ -98,9 +98,9 @@ def frames_of(config: dict, seq: str) -> float:
 @lru_cache(maxsize=None)
 def kitti360_scans(root: str, drive: str, first: int | None, last: int | None) -> int:
     """Scans of a KITTI-360 download within [first, last], as the import lists them
-    (xdmap.drive.kitti360.candidate_frames); 0 where there are none yet (the import then names
+    (xdmap.drive.kitti360.layout.candidate_frames); 0 where there are none yet (the import then names
     what is missing)."""
-    from xdmap.drive.kitti360 import Kitti360Error, Layout, candidate_frames, frame_range
+    from xdmap.drive.kitti360.layout import Kitti360Error, Layout, candidate_frames, frame_range
 
     try:
         return len(candidate_frames(Layout(Path(root), drive), frame_range(first, last)))

@@ -41,7 +41,7 @@ def scored_sequences(config: dict) -> list[str]:
     """The sequences whose map is scored (rule map_quality): the simulated ones, and the imported
     ones whose download holds the drive's 3D boxes (data_3d_bboxes), which the import turns into
     truth/objects.parquet; an imported drive without them has no objects to score against."""
-    from xdmap.drive.kitti360 import Layout
+    from xdmap.drive.kitti360.layout import Layout
 
     def boxed(spec: dict) -> bool:
         return Layout(Path(spec["kitti360"]["root"]), spec["kitti360"]["drive"]).boxes is not None
@@ -60,7 +60,7 @@ def unscored_messages(config: dict, scored: list[str]) -> list[str]:
 def kitti360_sources(config: dict, seq: str) -> dict[str, str]:
     """The files and folders of a KITTI-360 download that a sequence's import reads (its rule's
     inputs: Snakemake names the one that is missing)."""
-    from xdmap.drive.kitti360 import Kitti360Error, Layout
+    from xdmap.drive.kitti360.layout import Kitti360Error, Layout
 
     spec = config["sequences"][seq]["kitti360"]
     layout = Layout(Path(spec["root"]), spec["drive"])

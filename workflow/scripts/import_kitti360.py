@@ -3,7 +3,7 @@ it wrote and left out."""
 # `snakemake` (inputs, outputs, params, log) is injected by Snakemake's script preamble.
 
 from xdmap import artifacts, logs
-from xdmap.drive.kitti360 import import_sequence
+from xdmap.drive.kitti360.importer import import_sequence
 
 logs.to_file(snakemake.log[0])
 section, seq = snakemake.params.kitti360, snakemake.wildcards.seq

@@ -140,3 +140,26 @@ def relative_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[np.ndarray, n
     D = compose(inverse(T_true), T_est)
     angle = Rotation.from_matrix(D[..., :3, :3].reshape(-1, 3, 3)).magnitude().reshape(D.shape[:-2])
     return np.linalg.norm(D[..., :3, 3], axis=-1), angle
+
+
+def exp(v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """[N,4,4] exp of the twists (v [N,3] m, w [N,3] rad): constant body velocity and rate for unit time."""
+    theta = np.linalg.norm(w, axis=1)
+    W = np.zeros((len(w), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W -= np.swapaxes(W, 1, 2)
+    small = theta < 1e-8
+    th = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5, (1.0 - np.cos(th)) / th**2)
+    b = np.where(small, 1.0 / 6.0, (th - np.sin(th)) / th**3)
+    V = np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
+    return make(Rotation.from_rotvec(w).as_matrix(), np.einsum("nij,nj->ni", V, v))
+
+
+def fit_rigid_2d(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray]:
+    """(yaw, shift [2]) minimising |R(yaw) src + shift - dst|^2 over [N,2] pairs (Kabsch in 2D)."""
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    H = (src - cs).T @ (dst - cd)
+    yaw = float(np.arctan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1]))
+    R = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    return yaw, cd - R @ cs
