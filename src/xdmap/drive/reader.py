@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from xdmap.drive import checks
 from xdmap.drive import format as fmt
 from xdmap.drive import validate as v
 from xdmap.drive.format import DriveMeta, Scan
@@ -60,13 +61,13 @@ class RawDrive:
         """The raw scan of a frame, checked against the contract."""
         row = self._row(frame)
         name = self.frames["lidar"].iat[row]
-        return v.check_scan(v.load_npz(self.path, name), self.meta, float(self.frames["t"].iat[row]), name)
+        return checks.check_scan(checks.load_npz(self.path, name), self.meta, float(self.frames["t"].iat[row]), name)
 
     def image(self, frame: int) -> np.ndarray:
         """[H, W, 3] uint8 RGB camera image of a frame."""
         name = self.frames["camera"].iat[self._row(frame)]
         shape = (self.meta.camera.height, self.meta.camera.width, 3)
-        return v.check_image(v.load_image(self.path, name), shape, "uint8", name, "an RGB image")
+        return checks.check_image(checks.load_image(self.path, name), shape, "uint8", name, "an RGB image")
 
     @staticmethod
     def poses_matrix(table: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -116,8 +117,8 @@ class RawDrive:
         self._require_truth()
         n = len(self.scan(frame))
         name = v.truth_points_file(int(frame))
-        arrays = v.load_npz(self.path, name)
-        v.check_arrays(arrays, fmt.TRUTH_POINT_ARRAYS, name, n=n)
+        arrays = checks.load_npz(self.path, name)
+        checks.check_arrays(arrays, fmt.TRUTH_POINT_ARRAYS, name, n=n)
         return arrays
 
     def camera_ids(self, frame: int) -> np.ndarray:
@@ -126,4 +127,4 @@ class RawDrive:
         self._row(frame)
         name = v.truth_camera_ids_file(int(frame))
         shape = (self.meta.camera.height, self.meta.camera.width)
-        return v.check_image(v.load_image(self.path, name), shape, "uint16", name, "an object-id image")
+        return checks.check_image(checks.load_image(self.path, name), shape, "uint16", name, "an object-id image")

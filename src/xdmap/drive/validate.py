@@ -4,10 +4,10 @@
 violation, naming the file (relative to the drive folder), the field, what was expected and
 what was found. Nothing is repaired: a drive is either valid as written or rejected.
 
-The per-file checks (:func:`meta_from_yaml`, :func:`check_scan`, :func:`check_arrays`,
-:func:`check_image`) and loaders (:func:`read_yaml`, :func:`read_parquet`, :func:`load_npz`,
-:func:`load_image`) are shared with :class:`xdmap.drive.reader.RawDrive`, which applies the
-same checks lazily, one file at a time.
+The per-file checks (:func:`meta_from_yaml` here; ``check_scan``, ``check_arrays`` and
+``check_image`` in :mod:`xdmap.drive.checks`) and loaders (:func:`read_yaml`, :func:`read_parquet`;
+``load_npz``, ``load_image`` in checks) are shared with :class:`xdmap.drive.reader.RawDrive`,
+which applies the same checks lazily, one file at a time.
 """
 
 from __future__ import annotations
@@ -15,8 +15,6 @@ from __future__ import annotations
 import difflib
 import logging
 import math
-import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -25,20 +23,19 @@ import pandas as pd
 import pyarrow as pa
 import yaml
 
-from xdmap import io, labels
+from xdmap import labels
 from xdmap.drive import format as fmt
-from xdmap.drive.format import DriveError, DriveMeta, Scan, truth_camera_ids_file, truth_label_file, truth_points_file
+from xdmap.drive.checks import (SWEEP_TOLERANCE_S, WHOLE_FILE, check_arrays, check_image, check_scan, load_image,
+                                load_npz, num, require, require_file, require_finite, require_increasing,
+                                require_positive, require_range, require_unit_quaternions, short)
+from xdmap.drive.format import DriveError, DriveMeta, truth_camera_ids_file, truth_label_file, truth_points_file
 from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
 from xdmap.geometry.spherical import SphericalLidar
 
 log = logging.getLogger(__name__)
 
-WHOLE_FILE = "<file>"  # the field of errors about a file as a whole (missing, unreadable)
 RIGID_EXPECTED = "a rigid 4x4 transform (R^T R = I, det R = +1, last row 0 0 0 1)"
-QUATERNION_TOLERANCE = 1e-6
-SWEEP_TOLERANCE_S = 1e-6
-RANGE_TOLERANCE_M, RANGE_TOLERANCE_REL = 1e-4, 1e-6  # float32 xyz round a range by ~1e-5 m at 100 m
 
 # drive.yaml keys, exactly as DriveMeta.to_yaml writes them
 TOP_KEYS = ("format_version", "sequence", "world_frame", "frame_rate_hz", "synthetic", "rig", "camera", "lidar")
@@ -93,9 +90,9 @@ def validate_drive(path: str | Path, deep: bool = True, sequence: str | None = N
 def inspect_drive(path: str | Path, deep: bool = True, sequence: str | None = None) -> DriveContents:
     """validate_drive, returning the validated metadata and tables as well."""
     root = Path(path)
-    _require(root.is_dir(), root, "<folder>", "an existing drive folder", "a file" if root.exists() else "nothing")
+    require(root.is_dir(), root, "<folder>", "an existing drive folder", "a file" if root.exists() else "nothing")
     meta = meta_from_yaml(read_yaml(root, "drive.yaml"), "drive.yaml")
-    _require(sequence is None or meta.sequence == sequence, "drive.yaml", "sequence",
+    require(sequence is None or meta.sequence == sequence, "drive.yaml", "sequence",
              f"'{sequence}', the name the config gives this drive", repr(meta.sequence))
     frames = _check_frames(root, read_parquet(root, "frames.parquet", fmt.FRAMES_COLUMNS), meta)
     gnss = _check_gnss(read_parquet(root, "gnss.parquet", fmt.GNSS_COLUMNS), frames, meta)
@@ -120,93 +117,28 @@ def inspect_drive(path: str | Path, deep: bool = True, sequence: str | None = No
     return DriveContents(meta, frames, gnss, odometry, truth, summary, objects, attitude)
 
 
-# --------------------------------------------------------------------------- generic helpers
-
-
-def _require(ok: bool, file: str | Path, field: str, expected: str, found: str | None = None) -> None:
-    if not ok:
-        raise DriveError(file, field, expected, found)
-
-
-def _short(value: object, limit: int = 80) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _num(x: object) -> str:
-    return f"{x:.9g}"
-
-
-def _require_file(root: Path, name: str, expected: str = "an existing file") -> Path:
-    path = root / name
-    _require(path.is_file(), name, WHOLE_FILE, expected, "no such file")
-    return path
-
-
-def _require_finite(values: np.ndarray, file: str, field: str) -> None:
-    bad = ~np.isfinite(values)
-    if np.any(bad):
-        n_nan = int(np.count_nonzero(np.isnan(values)))
-        first = int(np.argwhere(bad)[0][0])
-        raise DriveError(file, field, "finite values (no NaN or inf)",
-                         f"{n_nan} NaN and {int(bad.sum()) - n_nan} infinite of {values.size} values "
-                         f"(first at index {first})")
-
-
-def _require_increasing(values: np.ndarray, file: str, field: str, strict: bool = True,
-                        labels: np.ndarray | None = None) -> None:
-    step = np.diff(values)
-    bad = np.flatnonzero(step <= 0 if strict else step < 0)
-    if bad.size:
-        i = int(bad[0]) + 1
-        where = f"row {i}" + (f" (frame {labels[i]})" if labels is not None else "")
-        raise DriveError(file, field, "strictly increasing values" if strict else "non-decreasing values",
-                         f"{field} = {_num(values[i])} at {where} after {_num(values[i - 1])} at row {i - 1}")
-
-
-def _require_range(values: np.ndarray, low: float, high: float, file: str, field: str, expected: str,
-                   what: str | None = None) -> None:
-    """All values in [low, high]; ``what`` names the checked quantity in the message (default: field)."""
-    bad = np.flatnonzero((values < low) | (values > high))
-    if bad.size:
-        i = int(bad[0])
-        raise DriveError(file, field, expected,
-                         f"{bad.size} of {values.size} values outside, the first {what or field}[{i}] = {_num(values[i])}")
-
-
-def _require_positive(table: pd.DataFrame, column: str, file: str) -> None:
-    values = table[column].to_numpy(np.float64)
-    _require_range(values, np.nextafter(0.0, 1.0), np.inf, file, column, "values > 0")
-
-
-def _require_unit_quaternions(table: pd.DataFrame, file: str) -> None:
-    norm = np.linalg.norm(table[["qx", "qy", "qz", "qw"]].to_numpy(np.float64), axis=1)
-    _require_range(norm, 1.0 - QUATERNION_TOLERANCE, 1.0 + QUATERNION_TOLERANCE, file, "qx,qy,qz,qw",
-                   f"unit quaternions (norm 1 within {QUATERNION_TOLERANCE:g})", what="|q|")
-
-
 # --------------------------------------------------------------------------- drive.yaml
 
 
 def read_yaml(root: Path, name: str) -> dict:
-    path = _require_file(root, name)
+    path = require_file(root, name)
     try:
         data = yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as e:
         raise DriveError(name, WHOLE_FILE, "a readable YAML document", f"{type(e).__name__}: {e}") from e
-    _require(isinstance(data, dict), name, WHOLE_FILE, "a YAML mapping", type(data).__name__)
+    require(isinstance(data, dict), name, WHOLE_FILE, "a YAML mapping", type(data).__name__)
     return data
 
 
 def meta_from_yaml(data: dict, file: str) -> DriveMeta:
     """DriveMeta from the parsed drive.yaml, checking every key and value."""
-    _require(isinstance(data, dict), file, WHOLE_FILE, "a YAML mapping", type(data).__name__)
+    require(isinstance(data, dict), file, WHOLE_FILE, "a YAML mapping", type(data).__name__)
     version = data.get("format_version")
-    _require(type(version) is int and version == fmt.FORMAT_VERSION, file, "format_version",
-             f"format version {fmt.FORMAT_VERSION}", _short(version))
+    require(type(version) is int and version == fmt.FORMAT_VERSION, file, "format_version",
+             f"format version {fmt.FORMAT_VERSION}", short(version))
     _require_keys(data, TOP_KEYS, file, "")
     for section, keys in SECTION_KEYS.items():
-        _require(isinstance(data[section], dict), file, section, "a mapping", _short(data[section]))
+        require(isinstance(data[section], dict), file, section, "a mapping", short(data[section]))
         _require_keys(data[section], keys, file, f"{section}.")
     rig, cam, lidar = data["rig"], data["camera"], data["lidar"]
     # checked in the order DriveMeta.to_yaml writes the keys
@@ -223,12 +155,12 @@ def meta_from_yaml(data: dict, file: str) -> DriveMeta:
     elevations = _elevations(lidar["elevations_deg"], file, "lidar.elevations_deg")
     columns = _integer(lidar["columns"], file, "lidar.columns", minimum=2)
     sweep_period_s = _number(lidar["sweep_period_s"], file, "lidar.sweep_period_s", positive=True)
-    _require(sweep_period_s <= 1.0 / frame_rate_hz + SWEEP_TOLERANCE_S, file, "lidar.sweep_period_s",
-             f"a sweep no longer than a frame interval, <= 1 / frame_rate_hz = {_num(1.0 / frame_rate_hz)} s "
-             "(longer sweeps overlap)", _num(sweep_period_s))
+    require(sweep_period_s <= 1.0 / frame_rate_hz + SWEEP_TOLERANCE_S, file, "lidar.sweep_period_s",
+             f"a sweep no longer than a frame interval, <= 1 / frame_rate_hz = {num(1.0 / frame_rate_hz)} s "
+             "(longer sweeps overlap)", num(sweep_period_s))
     min_range = _number(lidar["min_range_m"], file, "lidar.min_range_m", minimum=0.0)
     max_range = _number(lidar["max_range_m"], file, "lidar.max_range_m", above=min_range,
-                        what=f"a number > lidar.min_range_m = {_num(min_range)}")
+                        what=f"a number > lidar.min_range_m = {num(min_range)}")
     return DriveMeta(
         sequence=sequence,
         world_frame=world_frame,
@@ -250,7 +182,7 @@ def _require_keys(mapping: dict, allowed: tuple[str, ...], file: str, prefix: st
             raise DriveError(file, f"{prefix}{key}", f"only the keys {', '.join(prefix + k for k in allowed)}",
                              f"unknown key '{prefix}{key}'{hint}")
     for key in allowed:
-        _require(key in mapping, file, f"{prefix}{key}", "a value for this required key", "the key missing")
+        require(key in mapping, file, f"{prefix}{key}", "a value for this required key", "the key missing")
 
 
 def _is_number(x: object) -> bool:
@@ -268,9 +200,9 @@ def _nested(value: object, shape: tuple[int | None, ...]) -> bool:
 def _array(value: object, shape: tuple[int | None, ...], file: str, field: str) -> np.ndarray:
     dims = "x".join("N" if d is None else str(d) for d in shape)
     what = f"a list of {dims}" if len(shape) == 1 else f"a {dims} nested list of"
-    _require(_nested(value, shape), file, field, f"{what} numbers", _short(value))
+    require(_nested(value, shape), file, field, f"{what} numbers", short(value))
     array = np.array(value, dtype=np.float64)
-    _require(bool(np.all(np.isfinite(array))), file, field, f"{what} finite numbers", _short(value))
+    require(bool(np.all(np.isfinite(array))), file, field, f"{what} finite numbers", short(value))
     return array
 
 
@@ -287,14 +219,14 @@ def _transform(value: object, file: str, field: str) -> np.ndarray:
 def _intrinsics(value: object, file: str, field: str) -> np.ndarray:
     K = _array(value, (3, 3), file, field)
     expected = "a 3x3 camera matrix with K[0,0] > 0, K[1,1] > 0 and last row 0 0 1"
-    _require(K[0, 0] > 0 and K[1, 1] > 0 and K[2].tolist() == [0.0, 0.0, 1.0], file, field, expected, _short(value))
+    require(K[0, 0] > 0 and K[1, 1] > 0 and K[2].tolist() == [0.0, 0.0, 1.0], file, field, expected, short(value))
     return K
 
 
 def _elevations(value: object, file: str, field: str) -> np.ndarray:
     el = _array(value, (None,), file, field)
-    _require(len(el) >= 2 and bool(np.all(np.diff(el) < 0)), file, field,
-             "at least 2 strictly decreasing elevations (row 0 highest)", _short(value))
+    require(len(el) >= 2 and bool(np.all(np.diff(el) < 0)), file, field,
+             "at least 2 strictly decreasing elevations (row 0 highest)", short(value))
     return el
 
 
@@ -303,23 +235,23 @@ def _number(value: object, file: str, field: str, positive: bool = False, minimu
     ok = _is_number(value) and math.isfinite(value)
     ok = ok and (not positive or value > 0) and (minimum is None or value >= minimum) and (above is None or value > above)
     expected = what or ("a number > 0" if positive else f"a number >= {minimum:g}" if minimum is not None else "a number")
-    _require(ok, file, field, expected, _short(value))
+    require(ok, file, field, expected, short(value))
     return float(value)
 
 
 def _integer(value: object, file: str, field: str, minimum: int) -> int:
-    _require(type(value) is int and value >= minimum, file, field, f"an integer >= {minimum}", _short(value))
+    require(type(value) is int and value >= minimum, file, field, f"an integer >= {minimum}", short(value))
     return value
 
 
 def _string(value: object, file: str, field: str, non_empty: bool = False) -> str:
-    _require(isinstance(value, str) and (bool(value) or not non_empty), file, field,
-             "a non-empty string" if non_empty else "a string", _short(value))
+    require(isinstance(value, str) and (bool(value) or not non_empty), file, field,
+             "a non-empty string" if non_empty else "a string", short(value))
     return value
 
 
 def _boolean(value: object, file: str, field: str) -> bool:
-    _require(isinstance(value, bool), file, field, "true or false", _short(value))
+    require(isinstance(value, bool), file, field, "true or false", short(value))
     return value
 
 
@@ -330,7 +262,7 @@ def read_parquet(root: Path, name: str, columns: dict[str, str] | None = None) -
     """Read a table; with ``columns``, check it has exactly those columns, of those dtypes, finite.
     Page checksums are verified where the file has them (io.save_parquet writes them; a drive of
     your own may come without): a flipped bit fails the read."""
-    path = _require_file(root, name)
+    path = require_file(root, name)
     try:
         table = pd.read_parquet(path, page_checksum_verification=True)
     except (pa.ArrowException, OSError, ValueError) as e:
@@ -343,12 +275,12 @@ def read_parquet(root: Path, name: str, columns: dict[str, str] | None = None) -
 
 def _require_columns(table: pd.DataFrame, columns: dict[str, str], file: str) -> None:
     for name in table.columns:
-        _require(name in columns, file, str(name), f"only the columns {', '.join(columns)}", f"unknown column '{name}'")
+        require(name in columns, file, str(name), f"only the columns {', '.join(columns)}", f"unknown column '{name}'")
     for name, dtype in columns.items():
-        _require(name in table.columns, file, name, f"a column of {dtype}", "the column missing")
-        _require(_dtype_matches(table[name], dtype), file, name, f"a column of {dtype}", f"dtype {table[name].dtype}")
+        require(name in table.columns, file, name, f"a column of {dtype}", "the column missing")
+        require(_dtype_matches(table[name], dtype), file, name, f"a column of {dtype}", f"dtype {table[name].dtype}")
         if dtype != "string":
-            _require_finite(table[name].to_numpy(np.float64, na_value=np.nan), file, name)
+            require_finite(table[name].to_numpy(np.float64, na_value=np.nan), file, name)
 
 
 def _dtype_matches(column: pd.Series, dtype: str) -> bool:
@@ -361,65 +293,65 @@ def _dtype_matches(column: pd.Series, dtype: str) -> bool:
 
 def _check_frames(root: Path, frames: pd.DataFrame, meta: DriveMeta) -> pd.DataFrame:
     file = "frames.parquet"
-    _require(len(frames) > 0, file, "frame", "at least one frame", "an empty sequence (no rows)")
+    require(len(frames) > 0, file, "frame", "at least one frame", "an empty sequence (no rows)")
     frame = frames["frame"].to_numpy(np.int64)
-    _require_range(frame, 0, np.iinfo(np.int64).max, file, "frame", "non-negative frame numbers")
-    _require_increasing(frame, file, "frame")
+    require_range(frame, 0, np.iinfo(np.int64).max, file, "frame", "non-negative frame numbers")
+    require_increasing(frame, file, "frame")
     t = frames["t"].to_numpy(np.float64)
-    _require_increasing(t, file, "t", labels=frame)
+    require_increasing(t, file, "t", labels=frame)
     # each scan's points lie within sweep_period_s / 2 of its trigger: closer triggers overlap sweeps
     gap = np.diff(t)
     close = np.flatnonzero(gap < meta.lidar.sweep_period_s - SWEEP_TOLERANCE_S)
     if close.size:
         i = int(close[0]) + 1
         raise DriveError(file, "t", f"triggers at least drive.yaml lidar.sweep_period_s = "
-                         f"{_num(meta.lidar.sweep_period_s)} s apart (sweeps must not overlap)",
-                         f"{close.size} closer pairs, the first frame {frame[i]} {_num(gap[i - 1])} s after frame "
+                         f"{num(meta.lidar.sweep_period_s)} s apart (sweeps must not overlap)",
+                         f"{close.size} closer pairs, the first frame {frame[i]} {num(gap[i - 1])} s after frame "
                          f"{frame[i - 1]}")
     for column in ("lidar", "camera"):
         for row, name in enumerate(frames[column]):
             parts = PurePosixPath(name).parts
-            _require(bool(name) and not PurePosixPath(name).is_absolute() and ".." not in parts, file, column,
+            require(bool(name) and not PurePosixPath(name).is_absolute() and ".." not in parts, file, column,
                      "file names relative to the drive folder, inside it", f"{name!r} at row {row}")
-            _require_file(root, name, f"an existing file (named in frames.parquet, row {row}, column '{column}')")
+            require_file(root, name, f"an existing file (named in frames.parquet, row {row}, column '{column}')")
     return frames
 
 
 def _check_gnss(gnss: pd.DataFrame, frames: pd.DataFrame, meta: DriveMeta) -> pd.DataFrame:
     file = "gnss.parquet"
-    _require(len(gnss) > 0, file, "t", "at least one GNSS fix", "an empty table")
+    require(len(gnss) > 0, file, "t", "at least one GNSS fix", "an empty table")
     t = gnss["t"].to_numpy(np.float64)
-    _require_increasing(t, file, "t")
+    require_increasing(t, file, "t")
     half = meta.lidar.sweep_period_s / 2.0
     t0, t1 = float(frames["t"].iat[0]) - half, float(frames["t"].iat[-1]) + half
-    _require(bool(np.any((t >= t0) & (t <= t1))), file, "t",
-             f"a GNSS fix within the drive's time span [{_num(t0)}, {_num(t1)}] s (frames.parquet t, "
+    require(bool(np.any((t >= t0) & (t <= t1))), file, "t",
+             f"a GNSS fix within the drive's time span [{num(t0)}, {num(t1)}] s (frames.parquet t, "
              "+- sweep_period_s / 2): poses are anchored to it",
-             f"{len(t)} fixes in [{_num(t[0])}, {_num(t[-1])}] s")
-    _require_positive(gnss, "sigma_xy", file)
-    _require_positive(gnss, "sigma_z", file)
+             f"{len(t)} fixes in [{num(t[0])}, {num(t[-1])}] s")
+    require_positive(gnss, "sigma_xy", file)
+    require_positive(gnss, "sigma_z", file)
     return gnss
 
 
 def _check_attitude(attitude: pd.DataFrame) -> pd.DataFrame:
     file = fmt.ATTITUDE_FILE
-    _require(len(attitude) >= 2, file, "t", "at least two samples (or no attitude.parquet)", f"{len(attitude)}")
-    _require_increasing(attitude["t"].to_numpy(np.float64), file, "t")
+    require(len(attitude) >= 2, file, "t", "at least two samples (or no attitude.parquet)", f"{len(attitude)}")
+    require_increasing(attitude["t"].to_numpy(np.float64), file, "t")
     for name in ("roll", "pitch"):
-        _require_range(attitude[name].to_numpy(np.float64), -np.pi / 2, np.pi / 2, file, name,
+        require_range(attitude[name].to_numpy(np.float64), -np.pi / 2, np.pi / 2, file, name,
                        "a tilt within +-pi/2 rad")
-    _require_positive(attitude, "sigma", file)
+    require_positive(attitude, "sigma", file)
     return attitude
 
 
 def _check_odometry(odometry: pd.DataFrame) -> pd.DataFrame:
     file = "odometry.parquet"
     t0, t1 = odometry["t0"].to_numpy(np.float64), odometry["t1"].to_numpy(np.float64)
-    _require_range(t1 - t0, np.nextafter(0.0, 1.0), np.inf, file, "t1", "t1 > t0 in every row", what="(t1 - t0)")
-    _require_increasing(t0, file, "t0", strict=False)
-    _require_unit_quaternions(odometry, file)
-    _require_positive(odometry, "sigma_trans", file)
-    _require_positive(odometry, "sigma_rot", file)
+    require_range(t1 - t0, np.nextafter(0.0, 1.0), np.inf, file, "t1", "t1 > t0 in every row", what="(t1 - t0)")
+    require_increasing(t0, file, "t0", strict=False)
+    require_unit_quaternions(odometry, file)
+    require_positive(odometry, "sigma_trans", file)
+    require_positive(odometry, "sigma_rot", file)
     return odometry
 
 
@@ -430,18 +362,18 @@ def _check_truth_tables(root: Path, meta: DriveMeta, frames: pd.DataFrame
     folder = root / "truth"
     if not meta.synthetic:
         return None, (_check_annotated_truth(root) if folder.exists() else None)
-    _require(folder.is_dir(), "drive.yaml", "synthetic", TRUTH_EXPECTED, "synthetic: true without a truth/ folder")
+    require(folder.is_dir(), "drive.yaml", "synthetic", TRUTH_EXPECTED, "synthetic: true without a truth/ folder")
     poses = read_parquet(root, "truth/poses.parquet", TRUTH_POSES_COLUMNS)
     trajectory = read_parquet(root, "truth/trajectory.parquet", fmt.POSE_COLUMNS)
     objects = read_parquet(root, fmt.TRUTH_OBJECTS_FILE)
     for name, table in (("truth/poses.parquet", poses), ("truth/trajectory.parquet", trajectory)):
-        _require(len(table) > 0, name, "t", "at least one pose", "an empty table")
-        _require_increasing(table["t"].to_numpy(np.float64), name, "t")
-        _require_unit_quaternions(table, name)
+        require(len(table) > 0, name, "t", "at least one pose", "an empty table")
+        require_increasing(table["t"].to_numpy(np.float64), name, "t")
+        require_unit_quaternions(table, name)
     _require_same_frames(poses, frames)
     for frame in frames["frame"]:
         for name in (truth_points_file(frame), truth_label_file(frame), truth_camera_ids_file(frame)):
-            _require_file(root, name, f"an existing truth file for frame {frame}")
+            require_file(root, name, f"an existing truth file for frame {frame}")
     return {"poses": poses, "trajectory": trajectory, "objects": objects}, objects
 
 
@@ -450,8 +382,8 @@ def _check_annotated_truth(root: Path) -> pd.DataFrame:
     folder = root / "truth"
     others = sorted(f"truth/{p.name}" for p in folder.iterdir()) if folder.is_dir() else ["truth (a file)"]
     others = [name for name in others if name != fmt.TRUTH_OBJECTS_FILE]
-    _require(not others, "drive.yaml", "synthetic", TRUTH_EXPECTED, f"synthetic: false with {', '.join(others)}")
-    _require_file(root, fmt.TRUTH_OBJECTS_FILE, "an existing file (the annotated objects, the one file a real "
+    require(not others, "drive.yaml", "synthetic", TRUTH_EXPECTED, f"synthetic: false with {', '.join(others)}")
+    require_file(root, fmt.TRUTH_OBJECTS_FILE, "an existing file (the annotated objects, the one file a real "
                   "drive's truth/ holds)")
     return check_annotated_objects(read_parquet(root, fmt.TRUTH_OBJECTS_FILE), fmt.TRUTH_OBJECTS_FILE)
 
@@ -462,119 +394,41 @@ def check_annotated_objects(table: pd.DataFrame, file: str) -> pd.DataFrame:
     a known shape (see :mod:`xdmap.drive.format`)."""
     columns = fmt.ANNOTATED_OBJECT_COLUMNS
     for name in table.columns:
-        _require(name in columns, file, str(name), f"only the columns {', '.join(columns)}", f"unknown column '{name}'")
+        require(name in columns, file, str(name), f"only the columns {', '.join(columns)}", f"unknown column '{name}'")
     for name, dtype in columns.items():
-        _require(name in table.columns, file, name, f"a column of {dtype}", "the column missing")
-        _require(_dtype_matches(table[name], dtype), file, name, f"a column of {dtype}", f"dtype {table[name].dtype}")
+        require(name in table.columns, file, name, f"a column of {dtype}", "the column missing")
+        require(_dtype_matches(table[name], dtype), file, name, f"a column of {dtype}", f"dtype {table[name].dtype}")
     for name in ("id", "label", "instance", "x", "y", "z"):
-        _require_finite(table[name].to_numpy(np.float64), file, name)
+        require_finite(table[name].to_numpy(np.float64), file, name)
     for name in ("radius", "height", "width", "length", "yaw"):
         values = table[name].to_numpy(np.float64)
         bad = np.flatnonzero(np.isinf(values))
-        _require(bad.size == 0, file, name, "finite values, or NaN where the shape has no such parameter",
-                 f"{_num(values[bad[0]])} at row {bad[0]}" if bad.size else None)
+        require(bad.size == 0, file, name, "finite values, or NaN where the shape has no such parameter",
+                 f"{num(values[bad[0]])} at row {bad[0]}" if bad.size else None)
     ids = table["id"].to_numpy(np.int64)
-    _require_range(ids, 1, np.iinfo(np.int64).max, file, "id", "object ids > 0")
+    require_range(ids, 1, np.iinfo(np.int64).max, file, "id", "object ids > 0")
     dup = pd.Series(ids).duplicated().to_numpy()
-    _require(not dup.any(), file, "id", "unique object ids",
+    require(not dup.any(), file, "id", "unique object ids",
              f"id {ids[np.argmax(dup)]} again at row {int(np.argmax(dup))}" if dup.any() else None)
     for row, (kind, label, shape) in enumerate(table[["kind", "label", "shape"]].itertuples(index=False)):
-        _require(kind in labels.KINDS, file, "kind", f"a kind of xdmap.labels.KINDS ({', '.join(labels.KINDS)})",
+        require(kind in labels.KINDS, file, "kind", f"a kind of xdmap.labels.KINDS ({', '.join(labels.KINDS)})",
                  f"{kind!r} at row {row}")
-        _require(int(label) == labels.KINDS[kind][0], file, "label", f"the class of the kind ({kind!r}: "
+        require(int(label) == labels.KINDS[kind][0], file, "label", f"the class of the kind ({kind!r}: "
                  f"{labels.KINDS[kind][0]})", f"{label} at row {row}")
-        _require(shape in fmt.ANNOTATED_SHAPES, file, "shape", f"one of {', '.join(fmt.ANNOTATED_SHAPES)}",
+        require(shape in fmt.ANNOTATED_SHAPES, file, "shape", f"one of {', '.join(fmt.ANNOTATED_SHAPES)}",
                  f"{shape!r} at row {row}")
     return table
 
 
 def _require_same_frames(poses: pd.DataFrame, frames: pd.DataFrame) -> None:
     file, expected = "truth/poses.parquet", "one pose per frame of frames.parquet, at the frame's trigger time"
-    _require(len(poses) == len(frames), file, "frame", expected, f"{len(poses)} poses for {len(frames)} frames")
+    require(len(poses) == len(frames), file, "frame", expected, f"{len(poses)} poses for {len(frames)} frames")
     for column, tolerance in (("frame", 0.0), ("t", 1e-9)):
         a, b = poses[column].to_numpy(np.float64), frames[column].to_numpy(np.float64)
         bad = np.flatnonzero(np.abs(a - b) > tolerance)
-        _require(bad.size == 0, file, column, expected,
-                 f"{column} = {_num(a[bad[0]])} at row {bad[0]}, frames.parquet has {_num(b[bad[0]])}" if bad.size else None)
+        require(bad.size == 0, file, column, expected,
+                 f"{column} = {num(a[bad[0]])} at row {bad[0]}, frames.parquet has {num(b[bad[0]])}" if bad.size else None)
 
-
-# --------------------------------------------------------------------------- scans, images, truth files
-
-
-_NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
-
-
-def load_npz(root: Path, name: str) -> dict[str, np.ndarray]:
-    """All arrays of an NPZ archive, loaded eagerly (decompression errors surface here)."""
-    path = _require_file(root, name)
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except _NPZ_ERRORS as e:
-        raise DriveError(name, WHOLE_FILE, "a readable NPZ archive", f"{type(e).__name__}: {e}") from e
-    _require(isinstance(archive, np.lib.npyio.NpzFile), name, WHOLE_FILE, "an NPZ archive", "a single .npy array")
-    with archive:
-        try:
-            return {key: archive[key] for key in archive.files}
-        except _NPZ_ERRORS as e:
-            raise DriveError(name, WHOLE_FILE, "a readable NPZ archive", f"{type(e).__name__}: {e}") from e
-
-
-def load_image(root: Path, name: str) -> np.ndarray:
-    path = _require_file(root, name)
-    try:
-        return io.load_png(path)
-    except OSError as e:
-        raise DriveError(name, WHOLE_FILE, "a readable PNG image", str(e)) from e
-
-
-def check_arrays(arrays: dict[str, np.ndarray], spec: dict[str, tuple[str, tuple[int, ...]]], file: str,
-                 n: int | None = None) -> int:
-    """Check that ``arrays`` holds exactly the arrays of ``spec`` with their dtypes and shapes
-    [N, ...], the same N for all (and N == n when given). Returns N."""
-    for name in arrays:
-        _require(name in spec, file, name, f"only the arrays {', '.join(spec)}", f"an unknown array '{name}'")
-    for name in spec:
-        _require(name in arrays, file, name, "an array of this name", "the array missing")
-    first = next(iter(spec))
-    for name, (dtype, trailing) in spec.items():
-        a = arrays[name]
-        shape = "(" + ", ".join(["N", *map(str, trailing)]) + ("" if trailing else ",") + ")"
-        _require(a.dtype == np.dtype(dtype), file, name, f"dtype {dtype}", f"dtype {a.dtype}")
-        _require(a.ndim == 1 + len(trailing) and a.shape[1:] == trailing, file, name, f"shape {shape}", f"shape {a.shape}")
-        _require(len(a) == len(arrays[first]), file, name, f"N = {len(arrays[first])} like '{first}'", f"N = {len(a)}")
-    count = len(arrays[first])
-    _require(n is None or count == n, file, first, f"N = {n}, the point count of the frame's scan", f"N = {count}")
-    return count
-
-
-def check_scan(arrays: dict[str, np.ndarray], meta: DriveMeta, frame_t: float, file: str) -> Scan:
-    """Check one scan's arrays against the contract and drive.yaml; return them as a Scan."""
-    # an empty scan (N = 0) is valid: a real sensor drops sweeps; the pipeline bridges it (logged)
-    check_arrays(arrays, fmt.SCAN_ARRAYS, file)
-    for name in ("xyz", "intensity", "t"):
-        _require_finite(arrays[name], file, name)
-    _require_range(arrays["intensity"], 0.0, 1.0, file, "intensity", "reflectance in [0, 1]")
-    lidar = meta.lidar
-    tol = RANGE_TOLERANCE_M + RANGE_TOLERANCE_REL * lidar.max_range_m
-    _require_range(np.linalg.norm(arrays["xyz"].astype(np.float64), axis=1), lidar.min_range_m - tol,
-                   lidar.max_range_m + tol, file, "xyz",
-                   f"ranges within drive.yaml [lidar.min_range_m, lidar.max_range_m] = [{_num(lidar.min_range_m)}, "
-                   f"{_num(lidar.max_range_m)}] m", what="range |xyz|")
-    rows, columns = meta.lidar.rows, meta.lidar.columns
-    _require_range(arrays["ring"], 0, rows - 1, file, "ring", f"beam indices < {rows} (lidar.elevations_deg)")
-    _require_range(arrays["column"], 0, columns - 1, file, "column", f"column indices < {columns} (lidar.columns)")
-    half = meta.lidar.sweep_period_s / 2.0 + SWEEP_TOLERANCE_S
-    _require_range(arrays["t"], frame_t - half, frame_t + half, file, "t",
-                   f"times within the sweep [{_num(frame_t - half)}, {_num(frame_t + half)}] s "
-                   f"(trigger t = {_num(frame_t)} s +- sweep_period_s / 2)")
-    return Scan(**arrays)
-
-
-def check_image(image: np.ndarray, shape: tuple[int, ...], dtype: str, file: str, what: str) -> np.ndarray:
-    _require(image.shape == shape and image.dtype == np.dtype(dtype), file, "image",
-             f"{what}: {dtype} of shape {shape} (drive.yaml camera.height, camera.width)",
-             f"{image.dtype} of shape {image.shape}")
-    return image
 
 
 def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_truth: bool) -> tuple[int, int]:
@@ -590,7 +444,7 @@ def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_tr
             check_image(load_image(root, truth_camera_ids_file(frame)), size, "uint16", truth_camera_ids_file(frame),
                         "an object-id image")
             label_bytes = (root / truth_label_file(frame)).stat().st_size
-            _require(label_bytes == 4 * n, truth_label_file(frame), WHOLE_FILE,
+            require(label_bytes == 4 * n, truth_label_file(frame), WHOLE_FILE,
                      f"{n} uint32 labels ({4 * n} bytes), one per point of the scan", f"{label_bytes} bytes")
         total += n
         empty += n == 0
