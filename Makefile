@@ -1,5 +1,5 @@
 # make run   - set up .venv if needed and run the workflow on the default config (2 cores)
-# make test  - set up, lint the workflow and the code (ruff), run the test suite
+# make test  - set up, lint the workflow and the code (ruff, mypy), run the test suite
 # make bench - set up, run the benchmarks and print their figures
 # make test-slurm - set up a single-node SLURM here (root or sudo) and run the ci config through it
 VENV ?= .venv
@@ -22,6 +22,7 @@ lint: setup
 	$(BIN)/snakemake --lint
 	$(BIN)/snakefmt --check Snakefile workflow/rules
 	$(BIN)/ruff check src workflow/scripts tests benchmarks
+	$(BIN)/mypy
 
 test: lint
 	$(BIN)/python -m pytest

@@ -12,7 +12,7 @@ import operator
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, cast
 
 import numpy as np
 
@@ -36,6 +36,8 @@ class FrameStack:
     def __init__(self, archive: io.NpzMembers, name: str, dtype: str, count: int,
                  frame_shape: tuple[int, ...] | None = None, lengths: np.ndarray | None = None):
         self.archive, self.name, self.dtype, self.count = archive, name, np.dtype(dtype), count
+        if (frame_shape is None) == (lengths is None):
+            raise ValueError(f"{name}: a frame shape or per-frame lengths, exactly one")
         self.frame_shape, self.lengths = frame_shape, lengths
         for k in range(count):
             if _member(name, k) not in archive.names:
@@ -58,7 +60,7 @@ class FrameStack:
         if not 0 <= k < self.count:
             raise IndexError(f"{self.archive.path}: frame {k} of {self.count}")
         name = _member(self.name, k)
-        want = self.frame_shape if self.frame_shape is not None else (int(self.lengths[k]),)
+        want = self.frame_shape if self.frame_shape is not None else (int(cast(np.ndarray, self.lengths)[k]),)
         try:
             a = self.archive.read(name)
         except _UNREADABLE as err:
@@ -89,7 +91,7 @@ def write_frames(path: str | Path, identity: dict, frames: Iterable[tuple[int, d
             n = None if lengths is None else len(arrays[lengths])
             for name, (dtype, shape) in spec.items():
                 add(_member(name, k), frame_array(f"{what} frame {frame}", name, arrays[name], dtype,
-                                                   shape if shape is not None else (n,)))
+                                                   shape if shape is not None else (cast(int, n),)))
             numbers.append(int(frame))
             offsets.append(offsets[-1] + (n or 0))
         add("frames", np.array(numbers, np.int64))

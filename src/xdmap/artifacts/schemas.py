@@ -24,12 +24,12 @@ def _map_values(table: pd.DataFrame, path) -> None:
     for name in ("x", "y", "z"):
         first_bad(path, table, ~np.isfinite(table[name].to_numpy(np.float64)), name, "a finite value (m)", "element")
     cylinder = (table["shape"] == "cylinder").to_numpy()
-    for mask, names in ((cylinder, ("radius", "height")), (~cylinder, ("width", "height"))):
+    for mask, names in ((cylinder, ["radius", "height"]), (~cylinder, ["width", "height"])):
         for name in names:
             v = table[name].to_numpy(np.float64)
             first_bad(path, table, mask & ~(np.isfinite(v) & (v > 0)), name,
                        f"a finite value > 0 (m) for every {'cylinder' if mask is cylinder else 'plate'}", "element")
-    for mask, names in ((cylinder, ("tilt_x", "tilt_y")), (~cylinder, ("yaw",))):
+    for mask, names in ((cylinder, ["tilt_x", "tilt_y"]), (~cylinder, ["yaw"])):
         for name in names:
             first_bad(path, table, mask & ~np.isfinite(table[name].to_numpy(np.float64)), name, "a finite value",
                        "element")

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
+from typing import Any, Protocol, TypeVar
 
 import pandas as pd
 
@@ -23,6 +24,15 @@ from xdmap.learn.experiments import ModelMetrics
 from xdmap.metrics.scores import FrameCounts
 
 MODEL_FILE = "a model checkpoint (model.pt)"
+
+
+class _Built(Protocol):
+    """A model that learn.models built: its network is ``net``."""
+
+    net: Any
+
+
+M = TypeVar("M", bound=_Built)
 
 
 @dataclass(frozen=True)
@@ -89,7 +99,7 @@ def read_model(path: str | Path, device: str = "cpu", **expect: str) -> ModelRec
                             repr(err)[:300]) from err
 
 
-def load_weights(path: str | Path, model, record: ModelRecord):
+def load_weights(path: str | Path, model: M, record: ModelRecord) -> M:
     """Load the record's weights into ``model`` (built from the record's section), in eval mode."""
     try:
         model.net.load_state_dict(record.state_dict)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import torch
@@ -78,7 +79,7 @@ class CylinderGrid:
     def interval(self) -> tuple[float, float, float]:
         """Bin size (ρ m, φ rad, z m)."""
         upper = (self.rho_m[1], math.pi, self.z_m[1])
-        return tuple((u - lo) / n for u, lo, n in zip(upper, self.lower, self.shape))
+        return cast(tuple[float, float, float], tuple((u - lo) / n for u, lo, n in zip(upper, self.lower, self.shape)))
 
     def polar(self, xyz) -> tuple:
         """(ρ [N] m, φ [N] rad in [-π, π], z [N] m), float64, of points xyz [N,3] (m, LiDAR frame;

@@ -12,6 +12,8 @@ Per set of frames (the evaluated test frames, and a spread of training frames):
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from xdmap import labels
@@ -51,7 +53,7 @@ class PredictionDiagnostics:
     def summary(self) -> dict:
         """{frames, classes: {name: {predicted, reference}}, queries: {name: {n, score_q25, score_median,
         score_q75, kept, mask_peak_median}}} (queries only where some were seen)."""
-        out = {"frames": self.frames, "classes": {}, "queries": {}}
+        out: dict[str, Any] = {"frames": self.frames, "classes": {}, "queries": {}}
         for c in range(N_CLASSES):
             out["classes"][labels.class_name(c)] = {"predicted": int(self.predicted[c]),
                                                     "reference": int(self.reference[c])}

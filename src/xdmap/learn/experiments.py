@@ -229,11 +229,12 @@ def claims_table(metrics: dict[tuple[str, str], ModelMetrics], reference: str = 
     rows = []
     for claim in claims_list():
         metric = METRICS[claim.metric][1]
-        models = [metrics.get((t, v)) for _, t, v in claim.terms]
+        found = [metrics.get((t, v)) for _, t, v in claim.terms]
         row = {"claim": claim.claim, "metric": claim.metric, "relation": claim.relation, "margin": claim.margin,
                "paper_delta": claim.paper}
-        if any(m is None or reference not in m.counts for m in models):
-            missing = sorted({f"{t}/{v}" for (_, t, v), m in zip(claim.terms, models) if m is None})
+        models = [m for m in found if m is not None and reference in m.counts]
+        if len(models) < len(found):
+            missing = sorted({f"{t}/{v}" for (_, t, v), m in zip(claim.terms, found) if m is None})
             rows.append(row | {"delta": np.nan, "seed_spread": np.nan, "ci_low": np.nan, "ci_high": np.nan,
                                "detectable": np.nan, "seeds": "", "verdict": "not run",
                                "why": "not trained: " + ", ".join(missing)})

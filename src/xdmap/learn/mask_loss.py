@@ -129,8 +129,8 @@ def match(class_logits: "torch.Tensor", logits: "torch.Tensor", t: ImageTargets,
         cost = -w.class_weight * class_logits.softmax(-1)[:, t.classes]
         cost = (cost + w.mask_weight * _pairwise_bce(logits, t.masks, w.balanced_mask_bce)
                 + w.dice_weight * pair_wise_dice_loss(logits, t.masks))
-        cost = torch.nan_to_num(cost, nan=1e9, posinf=1e9, neginf=-1e9).cpu().double().numpy()
-        q, m = linear_sum_assignment(cost)
+        finite = torch.nan_to_num(cost, nan=1e9, posinf=1e9, neginf=-1e9).cpu().double().numpy()
+        q, m = linear_sum_assignment(finite)
     return torch.as_tensor(q, dtype=torch.int64), torch.as_tensor(m, dtype=torch.int64)
 
 
@@ -150,7 +150,8 @@ def layer_loss(class_logits: "torch.Tensor", mask_logits: "torch.Tensor", target
     n_masks = max(sum(len(t.classes) for t in targets), 1)
     target_class = torch.full((b, q), no_object, dtype=torch.int64, device=class_logits.device)
     bce = dice = class_logits.new_zeros(())
-    pixel_terms, n_pixels = class_logits.new_zeros(()), 0
+    pixel_terms = class_logits.new_zeros(())
+    n_pixels: float = 0  # a count, or a sum of class weights
     probs = class_logits.softmax(-1)[..., :-1]
     for k, t in enumerate(targets):
         logits = flat[k][:, t.index.to(flat.device)]
@@ -182,7 +183,8 @@ def total_loss(class_layers: list["torch.Tensor"], mask_layers: list["torch.Tens
     """The weighted sum over the decoder layers (each [B,Q,C+1] and [B,Q,h,w]) of every term,
     and the terms summed over layers (floats, for the log). The scored pixels (and any draw of
     them) are the same for every layer."""
-    image_size = tuple(mask_labels[0].shape[-2:]) if mask_labels else tuple(mask_layers[0].shape[-2:])
+    h, w_ = mask_labels[0].shape[-2:] if mask_labels else mask_layers[0].shape[-2:]
+    image_size = (int(h), int(w_))
     targets = [image_targets(m, c, w.num_points) for m, c in zip(mask_labels, class_labels)]
     weights = {"ce": w.class_weight, "mask": w.mask_weight, "dice": w.dice_weight, "pixel_ce": w.pixel_ce_weight}
     total, parts = None, {k: 0.0 for k in weights}
@@ -191,4 +193,6 @@ def total_loss(class_layers: list["torch.Tensor"], mask_layers: list["torch.Tens
         for k, v in terms.items():
             parts[k] += float(v.detach())
             total = weights[k] * v if total is None else total + weights[k] * v
+    if total is None:
+        raise ValueError("total_loss: no decoder layer")
     return total, parts

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -22,6 +23,12 @@ from xdmap.learn.data import (INTENSITY, RANGE, X, Y, Z, AugmentParams, Normalis
                               augment_points, augment_range, crop_range)
 from xdmap.learn.diagnostics import PredictionDiagnostics
 from xdmap.variants import TASKS
+
+if TYPE_CHECKING:
+    from transformers import Mask2FormerForUniversalSegmentation
+
+    from xdmap.learn.cylinder3d import Cylinder3D, CylinderGrid
+    from xdmap.learn.mask_loss import LossWeights
 
 TASKS_2D = ("semantic2d", "panoptic2d")
 
@@ -67,10 +74,10 @@ class RangeModel:
     loss's (xdmap.learn.mask_loss.LossWeights)."""
 
     task: str
-    net: object
+    net: "Mask2FormerForUniversalSegmentation"
     norm: Normalisation
+    weights: "LossWeights"
     device: str = "cpu"
-    weights: object = None
 
     @property
     def kind(self) -> str:
@@ -82,8 +89,8 @@ class RangeModel:
         from xdmap.learn import range2d
 
         params = range2d.Mask2FormerParams.from_config(section)
-        return RangeModel(task, range2d.build_model(params, task.removesuffix("2d")).to(device), norm, device,
-                          range2d.loss_weights(params))
+        return RangeModel(task, range2d.build_model(params, task.removesuffix("2d")).to(device), norm,
+                          range2d.loss_weights(params), device)
 
     def param_groups(self, lr: float, backbone_multiplier: float, weight_decay: float) -> list[dict]:
         from xdmap.learn import range2d
@@ -141,8 +148,8 @@ def point_features(grid, xyz: np.ndarray, intensity: np.ndarray, norm: Normalisa
 class PointModel:
     """Cylinder3D on the points of a scan (xdmap.learn.cylinder3d)."""
 
-    net: object
-    grid: object
+    net: "Cylinder3D"
+    grid: "CylinderGrid"
     norm: Normalisation
     device: str = "cpu"
     task: str = "semantic3d"
@@ -190,7 +197,10 @@ class PointModel:
         return logits.argmax(dim=1).cpu().numpy().astype(np.uint8)
 
 
-BUILDERS = {
+Model = RangeModel | PointModel
+"""A trained or trainable model of any task."""
+
+BUILDERS: dict[str, Callable[[dict, Normalisation, str], Model]] = {
     "semantic2d": lambda section, norm, device: RangeModel.build("semantic2d", section, norm, device),
     "panoptic2d": lambda section, norm, device: RangeModel.build("panoptic2d", section, norm, device),
     "semantic3d": lambda section, norm, device: PointModel.build(section, norm, device),
@@ -198,12 +208,12 @@ BUILDERS = {
 """task -> the builder of its model from (model config section, normalisation, device)."""
 
 
-def build(task: str, section: dict, norm: Normalisation, device: str = "cpu"):
+def build(task: str, section: dict, norm: Normalisation, device: str = "cpu") -> Model:
     """A fresh model of ``task`` (weights initialised from torch's current seed)."""
     return BUILDERS[check_task(task)](section, norm, device)
 
 
-def load(path: str | Path, device: str = "cpu", **expect: str) -> tuple[dict, "RangeModel | PointModel"]:
+def load(path: str | Path, device: str = "cpu", **expect: str) -> tuple[dict, Model]:
     """(identity {task, variant, seed}, the model in eval mode) of a model.pt: the checkpoint's
     record, the model built from its config section, then its weights loaded."""
     record = checkpoint.read_model(path, device, **expect)

@@ -41,6 +41,8 @@ def writing(folder: str | Path, task: str) -> Iterator[Callable[[int, Prediction
                 key = (seed, p.sequence)
                 if key not in panoptic:  # one writer per (seed, sequence), made on its first frame
                     panoptic[key] = coco_panoptic.PanopticWriter(out)
+                if p.instance is None:
+                    raise ValueError(f"{task}: a 2D prediction of {p.sequence} frame {p.frame} without instances")
                 panoptic[key].add(p.frame, p.semantic, p.instance)
 
         yield add

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -119,7 +119,7 @@ class Mask2FormerParams:
         for key in section:
             if key not in known:
                 raise ValueError(f"config: {where}.{key}: unknown key (expected one of: {', '.join(known)})")
-        kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in section.items()}
+        kwargs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in section.items()}
         try:
             return cls(**kwargs)
         except ValueError as err:
@@ -192,10 +192,12 @@ def _backbone_config(params: Mask2FormerParams, in_channels: int):
     if params.backbone == "resnet":
         return ResNetConfig(num_channels=in_channels, embedding_size=params.embedding_size,
                             hidden_sizes=list(params.hidden_sizes), depths=list(params.depths),
-                            layer_type=params.layer_type, out_features=list(STAGES))
+                            layer_type=params.layer_type,
+                            out_features=list(STAGES))
     return SwinConfig(num_channels=in_channels, embed_dim=params.embed_dim, depths=list(params.depths),
                       num_heads=list(params.num_heads), window_size=params.window_size,
-                      drop_path_rate=params.drop_path_rate, out_features=list(STAGES))
+                      drop_path_rate=params.drop_path_rate,
+                      out_features=list(STAGES))
 
 
 def model_config(params: Mask2FormerParams, in_channels: int = 5):
@@ -210,7 +212,8 @@ def model_config(params: Mask2FormerParams, in_channels: int = 5):
         decoder_layers=params.decoder_layers + 1, num_attention_heads=params.num_attention_heads,
         dim_feedforward=params.dim_feedforward, num_queries=params.num_queries,
         class_weight=params.class_weight, mask_weight=params.mask_weight, dice_weight=params.dice_weight,
-        no_object_weight=params.no_object_weight, column_scale=params.column_scale)
+        no_object_weight=params.no_object_weight,
+        column_scale=params.column_scale)
 
 
 def balanced_class_weights(pixels: np.ndarray, balance: float) -> tuple[float, ...]:
@@ -361,7 +364,7 @@ def loss(model: "Mask2FormerForUniversalSegmentation", pixel_values: "torch.Tens
     out = model(pixel_values=network_input(model, pixel_values), output_auxiliary_logits=True)
     layers = list(out.auxiliary_logits or []) + [{"class_queries_logits": out.class_queries_logits,
                                                   "masks_queries_logits": out.masks_queries_logits}]
-    size = tuple(pixel_values.shape[-2:])
+    size = (int(pixel_values.shape[-2]), int(pixel_values.shape[-1]))
     return mask_loss.total_loss([a["class_queries_logits"] for a in layers],
                                 [image_logits(model, a["masks_queries_logits"], size) for a in layers],
                                 mask_labels, class_labels, weights)
@@ -382,7 +385,7 @@ def param_groups(model: "Mask2FormerForUniversalSegmentation", lr: float, backbo
     import torch
 
     in_backbone = {id(p) for p in backbone(model).parameters()}
-    groups = {(b, d): [] for b in (True, False) for d in (True, False)}
+    groups: dict[tuple[bool, bool], list] = {(b, d): [] for b in (True, False) for d in (True, False)}
     seen: set[int] = set()
     for module_name, module in model.named_modules():
         for name, p in module.named_parameters(recurse=False):
@@ -421,7 +424,8 @@ def predict(model: "Mask2FormerForUniversalSegmentation", pixel_values: "torch.T
         with torch.no_grad():
             out = model(pixel_values=network_input(model, pixel_values))
             class_logits = out.class_queries_logits
-            mask_logits = image_logits(model, out.masks_queries_logits, tuple(pixel_values.shape[-2:]))
+            mask_logits = image_logits(model, out.masks_queries_logits,
+                                       (int(pixel_values.shape[-2]), int(pixel_values.shape[-1])))
             if queries is not None:
                 probs = class_logits.softmax(-1).double().cpu().numpy()
                 peak = mask_logits.flatten(2).max(-1).values.sigmoid().double().cpu().numpy()

@@ -30,7 +30,7 @@ from xdmap.drive import RawDrive
 from xdmap.learn import data
 from xdmap.learn.data import AugmentParams, PointSet, RangeSet, TrainingDataError
 from xdmap.learn.diagnostics import PredictionDiagnostics
-from xdmap.learn.models import TASKS_2D, InferenceParams, build, check_task
+from xdmap.learn.models import TASKS_2D, InferenceParams, Model, PointModel, RangeModel, build, check_task
 from xdmap.learn.train import TrainParams, fit, step_rng
 from xdmap.metrics.panoptic import PanopticQuality
 from xdmap.metrics.scores import FrameCounts
@@ -55,6 +55,13 @@ class SequenceData:
     drive: RawDrive | None = None
     track: PoseTrack | None = None
 
+    def scan_source(self) -> tuple[RawDrive, PoseTrack]:
+        """(the drive, its pose track): what 3D training and every evaluation read."""
+        if self.drive is None or self.track is None:
+            raise TrainingDataError(f"{self.labels.sequence}: no drive and poses were loaded (3D training and "
+                                    "evaluation read the scans)")
+        return self.drive, self.track
+
 
 def model_seed(master_seed: int, task: str, seed_index: int) -> int:
     """The seed of the seed_index-th model of a task: the same for every variant (common random
@@ -64,7 +71,7 @@ def model_seed(master_seed: int, task: str, seed_index: int) -> int:
 
 @dataclass(frozen=True, eq=False)
 class TrainedModel:
-    model: object  # RangeModel | PointModel
+    model: Model
     history: list[dict]
     n_samples: int
     seed: int
@@ -91,10 +98,11 @@ def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], trai
                                 f"(labels of {sequences[0].labels.variant if sequences else '?'})")
     norm = data.channel_statistics([(s.inputs, f) for s, f in zip(sequences, frames)])
     train = train.for_frames(sum(int((s.split["split"] == TRAIN).sum()) for s in sequences))
+    dataset: RangeSet | PointSet
     if task in TASKS_2D:
         dataset = RangeSet([(s.inputs, s.labels, f) for s, f in zip(sequences, frames)])
     else:
-        dataset = PointSet([(s.drive, s.track, s.labels, f) for s, f in zip(sequences, frames)], variant_mc)
+        dataset = PointSet([(*s.scan_source(), s.labels, f) for s, f in zip(sequences, frames)], variant_mc)
     log.info("%s: %d training frames of %d sequences; %d steps at batch %d (%.1f passes)", task, len(dataset),
              len(sequences), train.steps, train.batch_size, train.steps * train.batch_size / len(dataset))
     if train.batch_size > len(dataset):
@@ -104,20 +112,23 @@ def train_model(task: str, variant_mc: bool, sequences: list[SequenceData], trai
     model = build(task, model_section, norm, device)
     log.info("%s: %d parameters", task, sum(p.numel() for p in model.net.parameters()))
     balance = float(model_section.get("pixel_ce_balance", 0.0)) if task in TASKS_2D else 0.0
-    if balance > 0:
+    if balance > 0 and isinstance(model, RangeModel) and isinstance(dataset, RangeSet):
         from xdmap.learn.range2d import CLASSES, balanced_class_weights
 
         pixels = dataset.class_pixels(len(CLASSES))
-        model.weights = dataclasses.replace(model.weights, pixel_class_weights=balanced_class_weights(pixels, balance))
+        class_weights = balanced_class_weights(pixels, balance)
+        model.weights = dataclasses.replace(model.weights, pixel_class_weights=class_weights)
         log.info("%s: pixel cross-entropy class weights %s from the training labels' pixels %s", task,
-                 [round(x, 3) for x in model.weights.pixel_class_weights], pixels.tolist())
+                 [round(x, 3) for x in class_weights], pixels.tolist())
 
-    def batch_loss(step: int):
+    def batch_loss(step: int) -> "torch.Tensor":
         pick = step_rng(seed, "batch", step).integers(0, len(dataset), train.batch_size)
-        samples = [dataset.sample(int(k)) for k in pick]
-        if task in TASKS_2D:
-            return model.batch_loss(samples, step_rng(seed, "augment", step), augment, crop_columns)
-        return model.batch_loss(samples, step_rng(seed, "augment", step), augment)
+        rng = step_rng(seed, "augment", step)
+        if isinstance(model, RangeModel) and isinstance(dataset, RangeSet):
+            return model.batch_loss([dataset.sample(int(k)) for k in pick], rng, augment, crop_columns)
+        if isinstance(model, PointModel) and isinstance(dataset, PointSet):
+            return model.batch_loss([dataset.sample(int(k)) for k in pick], rng, augment)
+        raise TypeError(f"{task}: a {type(model).__name__} cannot train on a {type(dataset).__name__}")
 
     groups = model.param_groups(train.lr, train.backbone_multiplier, train.weight_decay)
     run = {"task": task, "train": dataclasses.asdict(train), "augment": dataclasses.asdict(augment),
@@ -142,8 +153,9 @@ class Prediction:
 def _references(seq: SequenceData, frame: int, k_ref: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per point (semantic, instance) of both references for one frame of the scan."""
     out = {}
-    if seq.drive.has_truth:
-        truth = seq.drive.truth_points(frame)
+    drive, _ = seq.scan_source()
+    if drive.has_truth:
+        truth = drive.truth_points(frame)
         out["truth"] = (truth["semantic"], truth["instance"])
     psem, pinst = seq.labels.points(k_ref)
     out["protocol"] = (psem, pinst)
@@ -168,13 +180,14 @@ def evaluation_frames(task: str, variant_mc: bool, sequences: list[SequenceData]
     for seq in sequences:
         for frame in data.evaluated_frames(seq.split):
             frame = int(frame)
-            scan = seq.drive.scan(frame)
-            xyz = scan_at_reference(seq.drive, frame, seq.track, variant_mc, scan)
+            drive, track = seq.scan_source()
+            scan = drive.scan(frame)
+            xyz = scan_at_reference(drive, frame, track, variant_mc, scan)
             refs = _references(seq, frame, seq.labels.index(frame))
             if task not in TASKS_2D:
-                yield _EvalFrame(seq.drive.meta.sequence, frame, (xyz, scan.intensity), None, refs)
+                yield _EvalFrame(drive.meta.sequence, frame, (xyz, scan.intensity), None, refs)
                 continue
-            proj = project_points(xyz, seq.drive.meta.lidar)
+            proj = project_points(xyz, drive.meta.lidar)
             k = int(data.positions(seq.inputs.frames, [frame], f"inputs {seq.inputs.sequence}")[0])
             if not np.array_equal(seq.inputs.valid[k], proj.valid):
                 raise TrainingDataError(f"inputs {seq.inputs.sequence} frame {frame}: the network inputs' "
@@ -255,8 +268,9 @@ def training_diagnostics(task: str, variant_mc: bool, models: list, sequences: l
             valid = seq.inputs.valid[i]
             inputs, ref = (seq.inputs.channels[i].astype(np.float32), valid), seq.labels.semantic[j][valid]
         else:
-            scan = seq.drive.scan(frame)
-            xyz = scan_at_reference(seq.drive, frame, seq.track, variant_mc, scan)
+            drive, track = seq.scan_source()
+            scan = drive.scan(frame)
+            xyz = scan_at_reference(drive, frame, track, variant_mc, scan)
             inputs, valid, ref = (xyz, scan.intensity), None, seq.labels.points(j)[0]
         for model, diag in zip(models, out):
             _predict(task, model, inputs, valid, inference, diag)

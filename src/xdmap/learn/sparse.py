@@ -27,7 +27,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, cast
 
 import torch
 from torch import nn
@@ -135,7 +135,8 @@ def _strided_rulebook(indices: torch.Tensor, shape: tuple[int, int, int], kernel
                       ) -> tuple[Rulebook, torch.Tensor, tuple[int, int, int]]:
     """(rulebook, output indices [M,4] int64 sorted by key, output shape)."""
     dev = indices.device
-    out_shape = tuple((d + 2 * p - k) // s + 1 for d, p, k, s in zip(shape, padding, kernel, stride))
+    out_shape = cast(tuple[int, int, int],
+                     tuple((d + 2 * p - k) // s + 1 for d, p, k, s in zip(shape, padding, kernel, stride)))
     if min(out_shape) < 1:
         raise ValueError(f"SparseConv3d: a grid of {shape} voxels is too small for kernel {kernel}, stride {stride}, "
                          f"padding {padding} (output grid {out_shape})")

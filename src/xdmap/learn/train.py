@@ -17,12 +17,15 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from xdmap import io, seeding
 from xdmap.learn import checkpoint
+
+if TYPE_CHECKING:
+    import torch
 
 log = logging.getLogger(__name__)
 
@@ -86,7 +89,7 @@ def step_rng(seed: int, what: str, step: int) -> np.random.Generator:
     return seeding.rng(seed, what, step)
 
 
-def fit(model, groups: list[dict], batch_loss: Callable[[int], "object"], params: TrainParams, seed: int,
+def fit(model, groups: list[dict], batch_loss: Callable[[int], "torch.Tensor"], params: TrainParams, seed: int,
         state: Path, device: str = "cpu", fingerprint: str = "") -> list[dict]:
     """Train ``model`` for params.steps steps of ``batch_loss(step)`` (a scalar loss tensor on a
     batch that the callable draws from the step's streams); resume from ``state`` if it exists
