@@ -174,7 +174,9 @@ BATTERY = {
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Mark the battery's tests (before -m selects); a listed test that a collected file lacks
-    is an error, so that a rename cannot drop a case silently."""
+    is an error, so that a rename cannot drop a case silently. Then put the tests that read the
+    ci run last, in their order: every other test runs while the run goes on in the background
+    (fixture _ci_run_in_background), none waits behind it."""
     found: dict[str, set[str]] = {}
     for item in items:
         name = item.path.name
@@ -186,3 +188,5 @@ def pytest_collection_modifyitems(config, items):
         whole_files = not config.getoption("keyword") and not any("::" in str(a) for a in config.args)
         if missing and whole_files:
             raise pytest.UsageError(f"tests/conftest.py BATTERY names tests that {name} lacks: {missing}")
+    items[:] = ([item for item in items if "ci_run" not in item.fixturenames]
+                + [item for item in items if "ci_run" in item.fixturenames])
