@@ -101,9 +101,15 @@ class SphericalLidar:
         return top, width, guess, np.r_[np.inf, bounds, -np.inf]
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Map [N,3] LiDAR-frame points to pixels.
+        """(row, col, range, valid) of :meth:`project_angles`."""
+        return self.project_angles(points)[:4]
 
-        Returns (row [N] int32, col [N] int32, range [N] float64 in m, valid [N] bool).
+    def project_angles(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                          np.ndarray, np.ndarray]:
+        """Map [N,3] LiDAR-frame points to pixels, keeping the angles it computes on the way.
+
+        Returns (row [N] int32, col [N] int32, range [N] float64 in m, valid [N] bool, azimuth
+        [N] float64 atan2(y, x) in rad, elevation [N] float64 in degrees).
         valid is False for points outside the vertical FOV or at the origin; their row is
         -1 (col and range are still computed). The row is the nearest beam, exactly as a
         binary search over the midpoints between beam elevations would find it: an elevation
@@ -126,4 +132,4 @@ class SphericalLidar:
         row += el <= padded[row + 1]
         row -= el > padded[row]
         row[~valid] = -1
-        return row.astype(np.int32), col.astype(np.int32), rng, valid
+        return row.astype(np.int32), col.astype(np.int32), rng, valid, az, el

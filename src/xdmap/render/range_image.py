@@ -36,6 +36,8 @@ class RangeProjection:
     col: np.ndarray  # [N] int32
     winner: np.ndarray  # [N] bool: the point holds its pixel
     depth: np.ndarray | None = None  # [N] float64 range of every point (m), as np.linalg.norm gives it
+    azimuth: np.ndarray | None = None  # [N] float64 atan2(y, x) of every point (rad)
+    elevation_deg: np.ndarray | None = None  # [N] float64 elevation of every point (degrees)
 
     @property
     def valid(self) -> np.ndarray:
@@ -47,7 +49,7 @@ def project_points(xyz: np.ndarray, lidar: SphericalLidar) -> RangeProjection:
     """Range image of [N,3] points (LiDAR frame) with the z-buffer described above: one
     ``np.minimum.at`` for each pixel's least range, and a second, over the points at that
     range only, for the lowest index among them."""
-    row, col, rng, valid = lidar.project(xyz)
+    row, col, rng, valid, az, el = lidar.project_angles(xyz)
     H, W = lidar.shape
     n = len(rng)
     idx = np.flatnonzero(valid)
@@ -64,7 +66,7 @@ def project_points(xyz: np.ndarray, lidar: SphericalLidar) -> RangeProjection:
     winner[first[held]] = True
     image = np.full(H * W, -1.0, np.float32)
     image[held] = zbuf[held]
-    return RangeProjection(index.reshape(H, W), image.reshape(H, W), row, col, winner, rng)
+    return RangeProjection(index.reshape(H, W), image.reshape(H, W), row, col, winner, rng, az, el)
 
 
 def project_points_argsort(xyz: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray, np.ndarray]:
@@ -88,13 +90,20 @@ def image_coords(points: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray,
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     az = np.arctan2(p[:, 1], p[:, 0])
     el = np.degrees(np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1])))
+    x, y = angle_coords(az, el, lidar)
+    return x, y, np.linalg.norm(p, axis=1)
+
+
+def angle_coords(az: np.ndarray, el: np.ndarray, lidar: SphericalLidar) -> tuple[np.ndarray, np.ndarray]:
+    """The continuous image coordinates (x, y) of :func:`image_coords` from a point's azimuth
+    (rad) and elevation (degrees), as SphericalLidar.project_angles gives them."""
     x = (np.pi - az) / (2 * np.pi) * lidar.columns - 0.5
     e = lidar.elevations_deg
     y = np.interp(-el, -e, np.arange(len(e)))
     lo, hi = -el < -e[0], -el > -e[-1]  # above the first beam, below the last: extrapolate
     y[lo] = (-el[lo] + e[0]) / (e[0] - e[1])
     y[hi] = len(e) - 1 + (-el[hi] + e[-1]) / (e[-2] - e[-1])
-    return x, y, np.linalg.norm(p, axis=1)
+    return x, y
 
 
 def unwrap(x: np.ndarray, width: int) -> np.ndarray:

@@ -44,7 +44,7 @@ from xdmap.geometry import se3
 from xdmap.geometry.primitives import (CYLINDER, centres, cylinder_axis, cylinder_surface, plate_across, plate_corners,
                                        plate_normal, plate_sdf)
 from xdmap.geometry.spherical import SphericalLidar
-from xdmap.render.range_image import RangeProjection, image_coords, project_points
+from xdmap.render.range_image import RangeProjection, angle_coords, image_coords, project_points
 
 
 def within_range(points_lidar: np.ndarray, range_m: float) -> np.ndarray:
@@ -97,6 +97,13 @@ def cast_cylinder(dirs: np.ndarray, foot: np.ndarray, top: np.ndarray, radius: f
     """[P] range (m) at which unit beams dirs [P,3] from the origin enter a solid cylinder (axis
     foot -> top, LiDAR frame), inf where they miss. grow_rad grows the radius and both ends by
     that angle at the beam's closest approach to the axis (the dilation)."""
+    return cast_cylinder_grown(dirs, foot, top, radius, (grow_rad,))[0]
+
+
+def cast_cylinder_grown(dirs: np.ndarray, foot: np.ndarray, top: np.ndarray, radius: float,
+                        grows_rad: tuple[float, ...]) -> list[np.ndarray]:
+    """:func:`cast_cylinder` at each growth of ``grows_rad``, sharing what does not depend on it
+    (each result is the one cast_cylinder gives, bit for bit)."""
     axis = top - foot
     length = float(np.linalg.norm(axis))
     a = axis / length
@@ -107,35 +114,46 @@ def cast_cylinder(dirs: np.ndarray, foot: np.ndarray, top: np.ndarray, radius: f
     A = np.einsum("ij,ij->i", d_perp, d_perp)
     half_b = d_perp @ w_perp
     t_close = np.where(A > 1e-12, -half_b / np.maximum(A, 1e-12), 0.0)
-    grow = grow_rad * np.maximum(t_close, 0.0)
-    R = radius + grow
-    disc = half_b ** 2 - A * (w_perp @ w_perp - R ** 2)
-    root = np.sqrt(np.maximum(disc, 0.0))
-    t1 = np.where(A > 1e-12, (-half_b - root) / np.maximum(A, 1e-12), -np.inf)
-    t2 = np.where(A > 1e-12, (-half_b + root) / np.maximum(A, 1e-12), np.inf)
-    # along the axis: s(t) = t da + wa must lie within [-grow, length + grow]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a beam along the ends: inf, handled below
-        s_lo, s_hi = (-grow - wa) / da, (length + grow - wa) / da
     parallel = np.abs(da) < 1e-12
-    inside_ends = (wa >= -grow) & (wa <= length + grow)
-    lo = np.where(parallel, np.where(inside_ends, -np.inf, np.inf), np.minimum(s_lo, s_hi))
-    hi = np.where(parallel, np.where(inside_ends, np.inf, -np.inf), np.maximum(s_lo, s_hi))
-    enter = np.maximum.reduce([t1, lo, np.zeros_like(t1)])
-    leave = np.minimum(t2, hi)
-    hit = (disc >= 0) & (enter <= leave)
-    return np.where(hit, enter, np.inf)
+    out = []
+    for grow_rad in grows_rad:
+        grow = grow_rad * np.maximum(t_close, 0.0)
+        R = radius + grow
+        disc = half_b ** 2 - A * (w_perp @ w_perp - R ** 2)
+        root = np.sqrt(np.maximum(disc, 0.0))
+        t1 = np.where(A > 1e-12, (-half_b - root) / np.maximum(A, 1e-12), -np.inf)
+        t2 = np.where(A > 1e-12, (-half_b + root) / np.maximum(A, 1e-12), np.inf)
+        # along the axis: s(t) = t da + wa must lie within [-grow, length + grow]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a beam along the ends: inf, below
+            s_lo, s_hi = (-grow - wa) / da, (length + grow - wa) / da
+        inside_ends = (wa >= -grow) & (wa <= length + grow)
+        lo = np.where(parallel, np.where(inside_ends, -np.inf, np.inf), np.minimum(s_lo, s_hi))
+        hi = np.where(parallel, np.where(inside_ends, np.inf, -np.inf), np.maximum(s_lo, s_hi))
+        enter = np.maximum.reduce([t1, lo, np.zeros_like(t1)])
+        leave = np.minimum(t2, hi)
+        hit = (disc >= 0) & (enter <= leave)
+        out.append(np.where(hit, enter, np.inf))
+    return out
 
 
 def cast_plate(dirs: np.ndarray, shape: str, centre: np.ndarray, normal: np.ndarray, across: np.ndarray,
                up: np.ndarray, width: float, height: float, grow_rad: float = 0.0) -> np.ndarray:
     """[P] range (m) at which unit beams dirs [P,3] from the origin meet a plate (LiDAR frame), inf
     where they miss its outline grown by the angle grow_rad at that range (the dilation)."""
+    return cast_plate_grown(dirs, shape, centre, normal, across, up, width, height, (grow_rad,))[0]
+
+
+def cast_plate_grown(dirs: np.ndarray, shape: str, centre: np.ndarray, normal: np.ndarray, across: np.ndarray,
+                     up: np.ndarray, width: float, height: float, grows_rad: tuple[float, ...]) -> list[np.ndarray]:
+    """:func:`cast_plate` at each growth of ``grows_rad``: the beams meet the plane once (each
+    result is the one cast_plate gives, bit for bit)."""
     dn = dirs @ normal
     ok = np.abs(dn) > 1e-6
     t = np.where(ok, float(centre @ normal) / np.where(ok, dn, 1.0), -1.0)
     q = t[:, None] * dirs - centre
     sdf = plate_sdf(shape, q @ across, q @ up, width, height)
-    return np.where(ok & (t > 0) & (sdf <= grow_rad * np.maximum(t, 0.0)), t, np.inf)
+    front, reach = ok & (t > 0), np.maximum(t, 0.0)
+    return [np.where(front & (sdf <= grow_rad * reach), t, np.inf) for grow_rad in grows_rad]
 
 
 @dataclass(frozen=True, eq=False)
@@ -255,13 +273,12 @@ def _hits(elements: list[_Element], dropped: dict[int, str], T_world_lidar: np.n
         d = dirs[pix]
         if row["shape"] == CYLINDER:
             foot, top = se3.apply(T_lw, np.stack(cylinder_axis(row)))
-            core = cast_cylinder(d, foot, top, float(row["radius"]))
-            grown = cast_cylinder(d, foot, top, float(row["radius"]), grow)
+            core, grown = cast_cylinder_grown(d, foot, top, float(row["radius"]), (0.0, grow))
         else:
             c = se3.apply(T_lw, np.array([[row["x"], row["y"], row["z"]]]))[0]
             frame = (R @ plate_normal(row["yaw"]), R @ plate_across(row["yaw"]), R @ np.array([0.0, 0.0, 1.0]))
-            core = cast_plate(d, row["shape"], c, *frame, float(row["width"]), float(row["height"]))
-            grown = cast_plate(d, row["shape"], c, *frame, float(row["width"]), float(row["height"]), grow)
+            core, grown = cast_plate_grown(d, row["shape"], c, *frame, float(row["width"]), float(row["height"]),
+                                           (0.0, grow))
         covered = np.isfinite(grown) | np.isfinite(core)
         if not covered.any():
             dropped[element] = "no beam meets it"
@@ -359,7 +376,10 @@ def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Ele
         windows = [(lo, hi)] if hi - lo < W else [(-np.inf, np.inf)]
         windows += [(lo + s, hi + s) for s in (-W, W) if hi - lo < W]  # the same window across the seam
         cand = np.sort(np.concatenate([order[starts[a]:starts[b + 1]] for a, b in _column_runs(lo, hi, W)]))
-        x, y, _ = image_coords(xyz[cand], lidar)
+        if proj is not None and proj.azimuth is not None and proj.elevation_deg is not None:
+            x, y = angle_coords(proj.azimuth[cand], proj.elevation_deg[cand], lidar)  # the projection's angles
+        else:
+            x, y, _ = image_coords(xyz[cand], lidar)
         inside = np.logical_or.reduce([(x >= a) & (x <= b) for a, b in windows])
         inside &= (y >= el.y.min() - pad_deg / row_deg - 1.0) & (y <= el.y.max() + pad_deg / row_deg + 1.0)
         cand = cand[inside]
