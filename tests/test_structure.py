@@ -113,6 +113,19 @@ def test_every_import_goes_down_or_sideways_on_the_layer_map():
     assert UPWARD - upward == set(), f"gone, so remove from UPWARD: {sorted(UPWARD - upward)}"
 
 
+MAX_MODULE_LINES = 600
+LONG_MODULES: dict[str, str] = {}
+"""Modules allowed past MAX_MODULE_LINES, each with its reason (issue 27: none today)."""
+
+
+def test_no_module_is_longer_than_600_lines():
+    """A module past 600 lines holds several concepts; split it along them, or list it in
+    LONG_MODULES with the reason it is one."""
+    long = {str(p.relative_to(SRC)): n for p in sorted(SRC.rglob("*.py"))
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES and str(p.relative_to(SRC)) not in LONG_MODULES}
+    assert long == {}, f"modules over {MAX_MODULE_LINES} lines: {long}"
+
+
 def test_the_cycle_finder_finds_a_cycle():
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert _cycle({"a": {"b"}, "b": set()}) is None
