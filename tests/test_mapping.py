@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.conftest import REPO
 from tests.mapping_scenes import CAMERA, WallDrive, camera_pose, cylinder_evidence, plate_evidence
 from xdmap import artifacts, labels
 from xdmap.detect import masks
@@ -20,8 +21,8 @@ from xdmap.mapping.associate import AssociationParams, associate
 from xdmap.mapping.build import MapParams, Visibility, build_map, detection_rates
 from xdmap.mapping.export import save_ply
 from xdmap.mapping.facing import FacingParams, column_points, front_vote
-from xdmap.mapping.fit import (Evidence, Fit, FitParams, fit_cylinder, fit_sign, plate_sdf, ray_cylinder_sdf,
-                               ray_cylinder_sdf_many)
+from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, evidence_heights, fit_cylinder, fit_sign, plate_sdf,
+                               ray_cylinder_sdf, ray_cylinder_sdf_many)
 from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map
@@ -104,6 +105,48 @@ def test_a_top_above_the_image_does_not_pull_the_cylinder_down():
     assert any(m[0].any() for m in mask_list)  # some views cut the pole at the image border
     p = fit_cylinder(ev, FitParams()).params
     assert p["z_top"] == pytest.approx(9.0, abs=0.02)
+
+
+def test_evidence_heights_are_where_rays_pass_the_axis():
+    """A ray from (10, 0, 1.5) towards the axis at the origin, rising 0.1 per metre, passes it at
+    2.5 m; one pointing away and one straight up meet it nowhere; points count at their own z."""
+    up = np.array([-1.0, 0.0, 0.1]) / np.linalg.norm([-1.0, 0.0, 0.1])
+    origins = np.array([[10.0, 0.0, 1.5], [10.0, 0.0, 1.5], [10.0, 0.0, 1.5]])
+    rays = np.array([up, -up, [0.0, 0.0, 1.0]])
+    ev = Evidence(np.array([[0.0, 0.1, 0.7]]), origins, rays, np.full(3, 1e-3))
+    assert evidence_heights(ev, np.zeros(2)) == pytest.approx([0.7, 2.5])
+
+
+def test_a_post_whose_top_is_hidden_behind_its_sign_stays_within_its_evidence():
+    """The evidence of one sign's post in the default run (seq2, 36 detections, 210 points, 3180
+    outline rays; tests/data/post_behind_sign.npz): its top edge touches the plate's mask, so no
+    rim ray bounds it, and side rays only ask the top to reach them. Its top went to 574 m (the
+    true post is 2.55 m); now it stays within top_margin_m of the highest evidence, here two far
+    detections' rays 5.0 m up (an association error this does not fix)."""
+    a = np.load(REPO / "tests" / "data" / "post_behind_sign.npz")
+    ev = Evidence(a["points"], np.repeat(a["origins"], a["counts"], axis=0), a["rays"],
+                  np.repeat(a["pixel_rad"], a["counts"]))
+    params = FitParams()
+    fit = fit_cylinder(ev, params)
+    highest = evidence_heights(ev.thinned(params), np.array([fit.params["x"], fit.params["y"]])).max()
+    assert fit.params["z_top"] <= highest + params.top_margin_m + 0.05
+    assert fit.params["z_top"] < 6.0 and fit.params["z"] == pytest.approx(-0.08, abs=0.05)
+
+
+def test_a_cylinder_fit_shorter_than_the_minimum_is_rejected_as_degenerate():
+    """The evidence of a default-run candidate pole (seq2: 17 points 5.6-5.9 m up, 606 rays;
+    tests/data/degenerate_pole.npz) fits a 0.5 m-radius cylinder whose foot ends above its top:
+    not an object. The map rejects it, naming the height."""
+    from xdmap.mapping.build import MapParams, _fit_element
+
+    a = np.load(REPO / "tests" / "data" / "degenerate_pole.npz")
+    ev = Evidence(a["points"], a["origins"], a["rays"], a["pixel_rad"])
+    fit = fit_cylinder(ev, FitParams())
+    assert fit.params["z_top"] - fit.params["z"] < MIN_CYLINDER_HEIGHT_M
+    members = [Observation(k, k, labels.POLE, np.zeros((0, 3)), np.zeros(3), np.zeros((0, 3)), np.array([1.0, 0, 0]),
+                           1e-3, 0) for k in range(3)]
+    found, _, reason = _fit_element(members, ev, MapParams())
+    assert found is None and reason.startswith("degenerate cylinder: height ")
 
 
 def test_cylinder_fit_survives_parallax_contamination_and_a_partial_view():

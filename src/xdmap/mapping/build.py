@@ -26,7 +26,7 @@ from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.mapping.associate import CYLINDER_CLASSES, AssociationParams, associate
 from xdmap.mapping.facing import FacingParams, orient_signs
-from xdmap.mapping.fit import Evidence, Fit, FitParams, baseline_deg, fit_cylinder, fit_sign
+from xdmap.mapping.fit import MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, baseline_deg, fit_cylinder, fit_sign
 from xdmap.mapping.observations import GateParams, Observation, observations
 from xdmap.motion import PoseTrack, scan_at_reference
 
@@ -301,6 +301,8 @@ def _fit_element(members: list[Observation], ev: Evidence, params: MapParams) ->
         fit, costs = fit_sign(ev, params.fit)
     if not fit.success:
         return None, {}, "the fit did not converge"
+    if fit.shape == "cylinder" and not (height := fit.params["z_top"] - fit.params["z"]) >= MIN_CYLINDER_HEIGHT_M:
+        return None, {}, f"degenerate cylinder: height {height:.2f} m (< {MIN_CYLINDER_HEIGHT_M})"
     sigma = max(fit.sigma["x"], fit.sigma["y"])
     if ray_only and not sigma <= params.max_ray_sigma_m:
         return None, {}, f"ray-only fit not determined (sigma of x or y {sigma:.2f} m > {params.max_ray_sigma_m})"

@@ -41,6 +41,7 @@ class FitParams:
     loss_scale: float = 2.0  # soft-L1 knee, in sigmas
     tilt_sigma: float = 0.01  # prior on the cylinder tilt (m per m)
     end_sigma_m: float = 2.0  # weak prior of the cylinder ends at the points' extent
+    top_margin_m: float = 0.25  # how far a cylinder's top may rise above its highest evidence
     trim_sigmas: float = 3.0  # the refit drops residuals beyond this many robust sigmas
     min_plane_points: int = 15  # a plate with this many points takes its facing from their plane
     max_radius_m: float = 0.5  # largest cylinder radius; points and rays farther from the axis are not its own
@@ -124,6 +125,8 @@ def ray_segment_distance(origins: np.ndarray, rays: np.ndarray, p0: np.ndarray, 
 
 
 CYLINDER_NAMES = ["x", "y", "z", "radius", "z_top", "tilt_x", "tilt_y"]
+MIN_CYLINDER_HEIGHT_M = 0.1
+"""The shortest cylinder the fit accepts; shorter, the fit has not found an object (build rejects it)."""
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 SEARCH_ITERATIONS = 40  # golden-section steps: the bracket shrinks to 0.618^40 = 4e-9 of its width
 JACOBIAN_STEP = 1e-5  # forward-difference step of the cylinder's parameters (m, or m per m), far above the search's tolerance
@@ -353,13 +356,34 @@ def _cylinder_init(ev: Evidence) -> np.ndarray:
     return np.array([*(centre + 0.08 * away), z0, 0.08, max(z1, z0 + 0.2), 0.0, 0.0])
 
 
+def evidence_heights(ev: Evidence, xy: np.ndarray) -> np.ndarray:
+    """The heights (z, m) at which the evidence meets a vertical axis at xy: each point's, and
+    each outline ray's where it passes nearest the axis (horizontally; rays nearly vertical or
+    pointing away, nowhere)."""
+    o, d = ev.origins[:, :2] - xy, ev.rays[:, :2]
+    dd = np.einsum("ij,ij->i", d, d)
+    t = -np.einsum("ij,ij->i", o, d) / np.maximum(dd, 1e-12)
+    ok = (dd > 1e-6) & (t > 0)
+    return np.concatenate([ev.points[:, 2], ev.origins[ok, 2] + t[ok] * ev.rays[ok, 2]])
+
+
+def top_bound(ev: Evidence, theta0: np.ndarray, params: FitParams) -> float:
+    """The highest a cylinder's top may go: top_margin_m above the highest evidence at the start's
+    axis. An outline ray through the side only asks the top to reach it, and a cap's rim ray
+    meets the axis at the top, so no evidence lies above a top; without the bound nothing holds
+    a top that a trust-region step sends up (a sign's post, whose top edge is hidden behind its
+    plate, went to 574 m)."""
+    z = evidence_heights(ev, theta0[:2])
+    return float(z.max() if len(z) else theta0[4]) + params.top_margin_m
+
+
 def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
     """One robust least-squares fit from theta0, its Jacobian by forward differences of
     JACOBIAN_STEP (the default steps scale with the world coordinates and fall below the
     search's tolerance)."""
     tilt = 0.1 if params.fit_tilt else 1e-9
     lower = np.array([-np.inf, -np.inf, -np.inf, 0.01, -np.inf, -tilt, -tilt])
-    upper = np.array([np.inf, np.inf, np.inf, params.max_radius_m, np.inf, tilt, tilt])
+    upper = np.array([np.inf, np.inf, np.inf, params.max_radius_m, top_bound(ev, theta0, params), tilt, tilt])
     ends0 = theta0[[2, 4]].copy()
 
     def funs(thetas):
@@ -370,7 +394,7 @@ def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
             # (a top above every image, a foot behind a parked car)
             ends = (theta[[2, 4]] - ends0) / params.end_sigma_m
             out.append(np.concatenate([pr / params.point_sigma_m, rr, prior, ends,
-                                       [min(theta[4] - theta[2] - 0.1, 0.0) * 100]]))
+                                       [min(theta[4] - theta[2] - MIN_CYLINDER_HEIGHT_M, 0.0) * 100]]))
         return out
 
     def fun(theta):
