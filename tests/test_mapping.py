@@ -21,8 +21,8 @@ from xdmap.mapping.associate import AssociationParams, associate
 from xdmap.mapping.build import MapParams, Visibility, build_map, detection_rates
 from xdmap.mapping.export import save_ply
 from xdmap.mapping.facing import FacingParams, column_points, front_vote
-from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, evidence_heights, fit_cylinder, fit_sign, plate_sdf,
-                               ray_cylinder_sdf, ray_cylinder_sdf_many)
+from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, fit_cylinder, fit_sign, plate_sdf,
+                               ray_cylinder_sdf, ray_cylinder_sdf_many, ray_heights, top_bound)
 from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map
@@ -107,30 +107,46 @@ def test_a_top_above_the_image_does_not_pull_the_cylinder_down():
     assert p["z_top"] == pytest.approx(9.0, abs=0.02)
 
 
-def test_evidence_heights_are_where_rays_pass_the_axis():
-    """A ray from (10, 0, 1.5) towards the axis at the origin, rising 0.1 per metre, passes it at
-    2.5 m; one pointing away and one straight up meet it nowhere; points count at their own z."""
+def test_ray_heights_are_where_rays_pass_the_axis_view_by_view():
+    """From (10, 0, 1.5), a ray towards the axis at the origin rising 0.1 per metre passes it at
+    2.5 m; one pointing away and one straight up meet it nowhere. A second camera's ray is
+    another view."""
     up = np.array([-1.0, 0.0, 0.1]) / np.linalg.norm([-1.0, 0.0, 0.1])
-    origins = np.array([[10.0, 0.0, 1.5], [10.0, 0.0, 1.5], [10.0, 0.0, 1.5]])
-    rays = np.array([up, -up, [0.0, 0.0, 1.0]])
-    ev = Evidence(np.array([[0.0, 0.1, 0.7]]), origins, rays, np.full(3, 1e-3))
-    assert evidence_heights(ev, np.zeros(2)) == pytest.approx([0.7, 2.5])
+    origins = np.array([[10.0, 0.0, 1.5], [10.0, 0.0, 1.5], [10.0, 0.0, 1.5], [0.0, 10.0, 1.5]])
+    rays = np.array([up, -up, [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    z, view = ray_heights(Evidence(np.zeros((0, 3)), origins, rays, np.full(4, 1e-3)), np.zeros(2))
+    assert z == pytest.approx([2.5, 1.5]) and view[0] != view[1]
+
+
+def test_a_top_is_bounded_by_its_points_and_the_rays_of_top_views_views():
+    """Five views whose rays reach 2, 3, 4, 5 and 6 m, points up to 2.5 m: with top_views 3 the
+    top may go to 4 m + top_margin_m; with 1, to 6 m + the margin; points alone set it where
+    their top is higher."""
+    cams = np.array([[10.0, 0.0, 1.5], [0.0, 10.0, 1.5], [-10.0, 0.0, 1.5], [0.0, -10.0, 1.5], [7.0, 7.0, 1.5]])
+    targets = np.c_[np.zeros((5, 2)), [2.0, 3.0, 4.0, 5.0, 6.0]]
+    rays = (targets - cams) / np.linalg.norm(targets - cams, axis=1, keepdims=True)
+    theta0 = np.array([0.0, 0.0, 0.0, 0.1, 2.5, 0.0, 0.0])
+    ev = Evidence(np.array([[0.05, 0.0, 2.5]]), cams, rays, np.full(5, 1e-3))
+    assert top_bound(ev, theta0, FitParams(top_views=3)) == pytest.approx(4.0 + 0.25)
+    assert top_bound(ev, theta0, FitParams(top_views=1)) == pytest.approx(6.0 + 0.25)
+    high = Evidence(np.array([[0.05, 0.0, 7.0]]), cams, rays, np.full(5, 1e-3))
+    assert top_bound(high, theta0, FitParams(top_views=3)) == pytest.approx(7.0 + 0.25)
 
 
 def test_a_post_whose_top_is_hidden_behind_its_sign_stays_within_its_evidence():
-    """The evidence of one sign's post in the default run (seq2, 36 detections, 210 points, 3180
-    outline rays; tests/data/post_behind_sign.npz): its top edge touches the plate's mask, so no
-    rim ray bounds it, and side rays only ask the top to reach them. Its top went to 574 m (the
-    true post is 2.55 m); now it stays within top_margin_m of the highest evidence, here two far
-    detections' rays 5.0 m up (an association error this does not fix)."""
+    """The evidence of one sign's post in the default run (seq2, 36 detections, 210 points up to
+    2.09 m, 3180 outline rays; tests/data/post_behind_sign.npz): its top edge touches the plate's
+    mask, so no rim ray bounds it, and side rays only ask the top to reach them. Its top went to
+    574 m; the post is 2.55 m tall. Two far detections (2 points each) put rays 4.8 and 5.3 m up
+    at its axis: bounded by every view it would end at 5.27 m, bounded by top_views (3) views
+    it ends below 3 m."""
     a = np.load(REPO / "tests" / "data" / "post_behind_sign.npz")
     ev = Evidence(a["points"], np.repeat(a["origins"], a["counts"], axis=0), a["rays"],
                   np.repeat(a["pixel_rad"], a["counts"]))
-    params = FitParams()
-    fit = fit_cylinder(ev, params)
-    highest = evidence_heights(ev.thinned(params), np.array([fit.params["x"], fit.params["y"]])).max()
-    assert fit.params["z_top"] <= highest + params.top_margin_m + 0.05
-    assert fit.params["z_top"] < 6.0 and fit.params["z"] == pytest.approx(-0.08, abs=0.05)
+    one_view = fit_cylinder(ev, FitParams(top_views=1)).params
+    assert 5.0 < one_view["z_top"] < 5.6
+    p = fit_cylinder(ev, FitParams()).params
+    assert 2.0 < p["z_top"] < 3.0 and p["z"] == pytest.approx(-0.08, abs=0.05)
 
 
 def test_a_cylinder_fit_shorter_than_the_minimum_is_rejected_as_degenerate():

@@ -42,6 +42,7 @@ class FitParams:
     tilt_sigma: float = 0.01  # prior on the cylinder tilt (m per m)
     end_sigma_m: float = 2.0  # weak prior of the cylinder ends at the points' extent
     top_margin_m: float = 0.25  # how far a cylinder's top may rise above its highest evidence
+    top_views: int = 3  # views whose rays must reach a height for it to bound the top
     trim_sigmas: float = 3.0  # the refit drops residuals beyond this many robust sigmas
     min_plane_points: int = 15  # a plate with this many points takes its facing from their plane
     max_radius_m: float = 0.5  # largest cylinder radius; points and rays farther from the axis are not its own
@@ -356,25 +357,29 @@ def _cylinder_init(ev: Evidence) -> np.ndarray:
     return np.array([*(centre + 0.08 * away), z0, 0.08, max(z1, z0 + 0.2), 0.0, 0.0])
 
 
-def evidence_heights(ev: Evidence, xy: np.ndarray) -> np.ndarray:
-    """The heights (z, m) at which the evidence meets a vertical axis at xy: each point's, and
-    each outline ray's where it passes nearest the axis (horizontally; rays nearly vertical or
-    pointing away, nowhere)."""
+def ray_heights(ev: Evidence, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the height, m, at which each outline ray passes nearest a vertical axis at xy,
+    horizontally; the index of its view, the rays that share a camera centre). Rays nearly
+    vertical or pointing away from the axis are left out."""
     o, d = ev.origins[:, :2] - xy, ev.rays[:, :2]
     dd = np.einsum("ij,ij->i", d, d)
     t = -np.einsum("ij,ij->i", o, d) / np.maximum(dd, 1e-12)
     ok = (dd > 1e-6) & (t > 0)
-    return np.concatenate([ev.points[:, 2], ev.origins[ok, 2] + t[ok] * ev.rays[ok, 2]])
+    _, view = np.unique(ev.origins[ok], axis=0, return_inverse=True)
+    return ev.origins[ok, 2] + t[ok] * ev.rays[ok, 2], view.ravel()
 
 
 def top_bound(ev: Evidence, theta0: np.ndarray, params: FitParams) -> float:
-    """The highest a cylinder's top may go: top_margin_m above the highest evidence at the start's
-    axis. An outline ray through the side only asks the top to reach it, and a cap's rim ray
-    meets the axis at the top, so no evidence lies above a top; without the bound nothing holds
-    a top that a trust-region step sends up (a sign's post, whose top edge is hidden behind its
-    plate, went to 574 m)."""
-    z = evidence_heights(ev, theta0[:2])
-    return float(z.max() if len(z) else theta0[4]) + params.top_margin_m
+    """top_margin_m above the higher of the highest point and the height that top_views views'
+    rays reach at the start's axis (all views, where fewer saw it). No evidence of an object lies
+    above its top; without the bound a top with no rim ray ran away (574 m), and one or two stray
+    views of a taller object behind held it up."""
+    z, view = ray_heights(ev, theta0[:2])
+    highest = [float(ev.points[:, 2].max())] if len(ev.points) else []
+    if len(z):
+        per_view = np.sort(np.array([z[view == v].max() for v in np.unique(view)]))[::-1]
+        highest.append(float(per_view[min(params.top_views, len(per_view)) - 1]))
+    return (max(highest) if highest else float(theta0[4])) + params.top_margin_m
 
 
 def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):

@@ -397,7 +397,8 @@ $defs:
           max_points: {type: integer, minimum: 10, default: 3000, description: Points per element used (evenly thinned).}
           max_rays: {type: integer, minimum: 10, default: 3000, description: Outline rays per element used (evenly thinned).}
           end_sigma_m: {type: number, exclusiveMinimum: 0, default: 2.0, description: "Weak prior of a cylinder's ends at its points' extent (m), for ends no image shows."}
-          top_margin_m: {type: number, minimum: 0, default: 0.25, description: "How far a cylinder's top may rise above its highest evidence (m): a point, or an outline ray where it passes the axis. About 8 sigmas of a point; nothing above the evidence holds a top up."}
+          top_margin_m: {type: number, minimum: 0, default: 0.25, description: "How far a cylinder's top may rise above its highest evidence (m): its points, or the height its views' outline rays reach at the axis (see top_views). About 8 sigmas of a point; nothing above the evidence holds a top up."}
+          top_views: {type: integer, minimum: 1, default: 3, description: "Views whose outline rays must reach a height for it to bound a cylinder's top (every view where fewer saw it): one or two stray detections of a taller object behind do not hold a top up."}
           trim_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: The refit drops residuals beyond this many robust sigmas.}
           min_plane_points: {type: integer, minimum: 3, default: 15, description: A plate with this many points takes its facing from their plane.}
           max_radius_m: {type: number, exclusiveMinimum: 0, default: 0.5, description: "Largest cylinder radius (m); points and rays farther from the axis (a mast's arm) are not its own."}
