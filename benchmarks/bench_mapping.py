@@ -14,7 +14,8 @@ from tests.mapping_scenes import cylinder_evidence, observations_of, plate_evide
 from xdmap import labels
 from xdmap.mapping.associate import AssociationParams, associate
 from xdmap.mapping.build import MapParams, evidence, fit_elements
-from xdmap.mapping.fit import FitParams, fit_cylinder, fit_sign
+from xdmap.mapping.fit import FitParams, fit_cylinder
+from xdmap.mapping.plate_fit import fit_sign
 
 
 def main() -> None:

@@ -11,7 +11,8 @@ from xdmap.detect import masks
 from xdmap.drive.format import DriveMeta, Scan
 from xdmap.geometry import se3
 from xdmap.geometry.pinhole import PinholeCamera
-from xdmap.mapping.fit import Evidence, plate_sdf
+from xdmap.geometry.primitives import plate_sdf
+from xdmap.mapping.fit import Evidence
 from xdmap.motion import PoseTrack
 from xdmap.sim.drive import camera_rotation
 

@@ -21,8 +21,10 @@ from xdmap.mapping.associate import AssociationParams, associate
 from xdmap.mapping.build import MapParams, Visibility, build_map, detection_rates
 from xdmap.mapping.export import save_ply
 from xdmap.mapping.facing import FacingParams, column_points, front_vote
-from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, fit_cylinder, fit_sign, plate_sdf,
-                               ray_cylinder_sdf, ray_cylinder_sdf_many, ray_heights, top_bound)
+from xdmap.geometry.primitives import plate_sdf
+from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, fit_cylinder, ray_cylinder_sdf,
+                               ray_cylinder_sdf_many, ray_heights, top_bound)
+from xdmap.mapping.plate_fit import fit_sign
 from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
 from xdmap.mapping.reproject import render_map

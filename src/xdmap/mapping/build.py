@@ -26,8 +26,9 @@ from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.mapping.associate import CYLINDER_CLASSES, AssociationParams, associate
 from xdmap.mapping.facing import FacingParams, orient_signs
-from xdmap.mapping.fit import MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, baseline_deg, fit_cylinder, fit_sign
+from xdmap.mapping.fit import MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, baseline_deg, fit_cylinder
 from xdmap.mapping.observations import GateParams, Observation, observations
+from xdmap.mapping.plate_fit import fit_sign
 from xdmap.motion import PoseTrack, scan_at_reference
 
 log = logging.getLogger(__name__)
