@@ -86,6 +86,7 @@ training:
       dim_feedforward: 2048
       num_queries: 100
       train_num_points: 12544
+      mask_points: 12544  # each mask's loss on uncertainty points (oversample 3, importance 0.75)
       pixel_ce_weight: 0  # Mask2Former's loss has no per-pixel term
   panoptic2d:
     steps: 68000

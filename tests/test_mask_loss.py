@@ -37,17 +37,20 @@ def _frame(seed: int, h: int = 8, w: int = 16):
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 10_000), task=st.sampled_from(["semantic", "panoptic"]), scale=st.floats(0.1, 50.0))
-def test_an_unscored_pixel_changes_no_loss(seed, task, scale):
+@given(seed=st.integers(0, 10_000), task=st.sampled_from(["semantic", "panoptic"]), scale=st.floats(0.1, 50.0),
+       mask_points=st.sampled_from([0, 6]))
+def test_an_unscored_pixel_changes_no_loss(seed, task, scale, mask_points):
     (sem, ins, valid), cls, masks, scored = _frame(seed)
     mask_labels, class_labels = range2d.targets(sem, ins, valid, task)
-    weights = LossWeights(pixel_ce_weight=2.0)
+    weights = LossWeights(pixel_ce_weight=2.0, mask_points=mask_points)
+    torch.manual_seed(seed)  # the same uncertainty points in both calls
     before, _ = mask_loss.total_loss(cls, masks, mask_labels, class_labels, weights)
     before.backward()
     for m in masks:  # no gradient reaches an unscored pixel
         assert float(m.grad[0][:, ~torch.from_numpy(scored)].abs().max()) == 0.0
     noise = torch.from_numpy(np.where(scored, 0.0, scale).astype(np.float32))
     changed = [(m + noise * torch.randn_like(m)).detach() for m in masks]
+    torch.manual_seed(seed)
     after, _ = mask_loss.total_loss([c.detach() for c in cls], changed, mask_labels, class_labels, weights)
     assert float(after) == pytest.approx(float(before.detach()), rel=1e-6, abs=1e-6)
 
@@ -153,3 +156,54 @@ def test_balanced_mask_bce_weighs_a_masks_pixels_as_much_as_its_negatives():
     # the matching cost of a pair is its loss
     assert float(mask_loss._pairwise_bce(logits, goal, True)[0, 0]) == pytest.approx(expected, rel=1e-6)
     assert float(mask_loss._pairwise_bce(logits, goal, False)[0, 0]) == pytest.approx(float(bce.mean()), rel=1e-6)
+
+
+def test_uncertain_points_keep_the_pixels_nearest_the_boundary():
+    logits = torch.tensor([[-9.0, 0.2, 7.0, -0.1, 3.0], [5.0, 5.0, -4.0, 0.0, 8.0]])
+    torch.manual_seed(0)
+    # 2,000 candidates over 5 pixels hold every pixel; all 4 points by uncertainty: the least |logit|
+    at = mask_loss.uncertain_points(logits, 4, oversample_ratio=500.0, importance_sample_ratio=1.0)
+    assert at.tolist() == [[3, 3, 3, 3], [3, 3, 3, 3]]
+    torch.manual_seed(0)
+    mixed = mask_loss.uncertain_points(logits, 8, oversample_ratio=500.0, importance_sample_ratio=0.5)
+    assert mixed.shape == (2, 8) and (mixed[:, :4] == 3).all()  # the other 4 are uniform draws
+    with pytest.raises(ValueError, match="oversample_ratio >= 1"):
+        mask_loss.uncertain_points(logits, 4, oversample_ratio=0.5)
+    with pytest.raises(ValueError, match="no scored pixel"):
+        mask_loss.uncertain_points(torch.zeros(1, 0), 4)
+
+
+@settings(max_examples=30, deadline=None)
+@given(k=st.integers(1, 4), p=st.integers(1, 40), n=st.integers(1, 50), oversample=st.floats(1.0, 5.0),
+       importance=st.floats(0.0, 1.0), seed=st.integers(0, 1000))
+def test_uncertain_points_are_scored_pixels_and_repeat_with_the_seed(k, p, n, oversample, importance, seed):
+    logits = torch.randn(k, p, generator=torch.Generator().manual_seed(seed))
+    torch.manual_seed(seed)
+    at = mask_loss.uncertain_points(logits, n, oversample, importance)
+    torch.manual_seed(seed)
+    again = mask_loss.uncertain_points(logits, n, oversample, importance)
+    assert at.shape == (k, n) and at.dtype == torch.int64
+    assert int(at.min()) >= 0 and int(at.max()) < p
+    assert torch.equal(at, again)
+
+
+def test_mask_points_put_a_thin_masks_positives_back_in_its_loss():
+    """A 2-pixel mask in 400 scored pixels, predicted at -3 (p 0.05) on its pixels and far below
+    elsewhere: the mean over every pixel hardly feels the missed positives, the uncertainty points
+    (all near the boundary) weigh them as Mask2Former's points would."""
+    h, w = 20, 20
+    target = torch.zeros(2, h, w)
+    target[1, 5, 5:7] = 1.0
+    target[0] = 1.0 - target[1]
+    logits = torch.full((1, 2, h, w), -12.0)
+    logits[0, 0] = torch.where(target[0] > 0, 12.0, -12.0)  # background: right
+    logits[0, 1, 5, 4:8] = -3.0  # the thin mask: uncertain around its pixels, missed
+    cls = torch.full((1, 2, 5), -20.0)
+    cls[0, 0, 0] = cls[0, 1, 1] = 20.0
+    labels = [target], [torch.tensor([0, 1])]
+    _, dense = mask_loss.total_loss([cls], [logits], *labels, LossWeights())
+    torch.manual_seed(0)
+    _, points = mask_loss.total_loss([cls], [logits], *labels, LossWeights(mask_points=16))
+    # dense: the pole's BCE is ~(2 x 3.05) / 400 per pixel, halved over the 2 masks
+    assert dense["mask"] == pytest.approx((2 * 3.0486) / 400 / 2, rel=0.02)
+    assert points["mask"] > 10 * dense["mask"]

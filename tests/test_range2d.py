@@ -305,7 +305,7 @@ def test_paper_sizes_come_from_plain_keys():
     keys = {"backbone": "swin", "embed_dim": 96, "depths": [2, 2, 6, 2], "num_heads": [3, 6, 12, 24],
             "window_size": 7, "drop_path_rate": 0.3, "feature_size": 256, "mask_feature_size": 256,
             "encoder_layers": 6, "encoder_feedforward_dim": 1024, "hidden_dim": 256, "decoder_layers": 9,
-            "num_attention_heads": 8, "dim_feedforward": 2048, "num_queries": 100, "train_num_points": 12544,
+            "num_attention_heads": 8, "dim_feedforward": 2048, "num_queries": 100, "train_num_points": 12544, "mask_points": 12544,
             "pixel_ce_weight": 0}
     assert Mask2FormerParams.from_config(keys) == range2d.PAPER
     config = range2d.model_config(range2d.PAPER)

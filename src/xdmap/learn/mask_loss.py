@@ -20,6 +20,13 @@ costs and the dice loss are transformers' own functions), with two changes:
 - **dense**: the mask logits (H/4 x W/4) are upsampled bilinearly to the label's H x W, as the
   inference does, and every scored pixel counts (``num_points`` = 0), or ``num_points`` of them
   drawn uniformly per image from torch's generator (reseeded every step by the training loop).
+- **uncertainty points** (optional, ``mask_points`` > 0): each matched mask's BCE and dice are
+  taken on ``mask_points`` of the image's scored pixels chosen as Mask2Former chooses its points
+  (``get_uncertain_point_coords_with_randomness``): ``oversample_ratio`` x as many candidates
+  drawn uniformly, the ``importance_sample_ratio`` share of them nearest the mask's decision
+  boundary (least |logit|), the rest drawn uniformly; only here the draws are of scored pixels.
+  A thin object whose mask has begun to form keeps its uncertain rim in the loss, where the mean
+  over every scored pixel lets thousands of easy negatives dilute its few positives.
 
 And an optional auxiliary per-pixel cross-entropy (``pixel_ce_weight``) on the semantic
 inference's class scores sum_q softmax(class_q)[c] * sigmoid(mask_q), normalised over the
@@ -47,7 +54,9 @@ class LossWeights:
     weighted mean; None: all 1); balanced_mask_bce: a mask's BCE (and its matching cost) is the
     mean of its mean over the mask's pixels and its mean over the other scored pixels, so that a
     20-pixel pole is not outweighed a thousand to one by its negatives (False: the mean over
-    all scored pixels, Mask2Former's)."""
+    all scored pixels, Mask2Former's); mask_points, oversample_ratio, importance_sample_ratio: the
+    uncertainty points of each matched mask (:func:`uncertain_points`; mask_points 0: every
+    scored pixel)."""
 
     class_weight: float = 2.0
     mask_weight: float = 5.0
@@ -57,6 +66,9 @@ class LossWeights:
     num_points: int = 0
     pixel_class_weights: tuple[float, ...] | None = None
     balanced_mask_bce: bool = False
+    mask_points: int = 0
+    oversample_ratio: float = 3.0
+    importance_sample_ratio: float = 0.75
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,6 +126,32 @@ def _mask_bce(logits: "torch.Tensor", goal: "torch.Tensor", balanced: bool) -> "
     return 0.5 * pos + 0.5 * neg
 
 
+def uncertain_points(logits: "torch.Tensor", n: int, oversample_ratio: float = 3.0,
+                     importance_sample_ratio: float = 0.75) -> "torch.Tensor":
+    """[K,n] int64 indices into the P scored pixels of each row of logits [K,P]: Mask2Former's
+    uncertainty sampling on a discrete set. int(n * oversample_ratio) candidates per row are drawn
+    uniformly with replacement (torch's generator); the int(n * importance_sample_ratio) of them
+    with the least |logit| (the most uncertain; ties keep the draw order) are kept, and the other
+    points are drawn uniformly."""
+    import torch
+
+    k, p = logits.shape
+    if n < 1 or oversample_ratio < 1.0 or not 0.0 <= importance_sample_ratio <= 1.0:
+        raise ValueError(f"uncertain_points: expected n >= 1, oversample_ratio >= 1 and importance_sample_ratio in "
+                         f"[0, 1], found {n}, {oversample_ratio}, {importance_sample_ratio}")
+    if p == 0:
+        raise ValueError("uncertain_points: no scored pixel to draw from")
+    n_uncertain = int(importance_sample_ratio * n)
+    with torch.no_grad():
+        candidates = torch.randint(p, (k, max(int(n * oversample_ratio), n_uncertain)), device=logits.device)
+        closeness = logits.gather(1, candidates).abs()
+        order = torch.sort(closeness, dim=1, stable=True).indices[:, :n_uncertain]
+        chosen = candidates.gather(1, order)
+        if n > n_uncertain:
+            chosen = torch.cat([chosen, torch.randint(p, (k, n - n_uncertain), device=logits.device)], 1)
+    return chosen
+
+
 def match(class_logits: "torch.Tensor", logits: "torch.Tensor", t: ImageTargets,
           w: LossWeights) -> tuple["torch.Tensor", "torch.Tensor"]:
     """Hungarian matching of one image's queries (class_logits [Q,C+1], mask logits on its scored
@@ -160,6 +198,9 @@ def layer_loss(class_logits: "torch.Tensor", mask_logits: "torch.Tensor", target
         target_class[k, qi.to(class_logits.device)] = t.classes[mi].to(class_logits.device)
         if len(qi):
             matched, goal = logits[qi.to(flat.device)], masks[mi.to(flat.device)]
+            if w.mask_points > 0:
+                at = uncertain_points(matched, w.mask_points, w.oversample_ratio, w.importance_sample_ratio)
+                matched, goal = matched.gather(1, at), goal.gather(1, at)
             bce = bce + _mask_bce(matched, goal, w.balanced_mask_bce).sum()
             dice = dice + dice_loss(matched, goal, 1)  # summed over the matched masks
         if w.pixel_ce_weight > 0 and len(t.index):

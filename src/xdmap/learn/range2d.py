@@ -69,7 +69,10 @@ class Mask2FormerParams:
     pixel_ce_weight (the auxiliary per-pixel cross-entropy; 0: off) and pixel_ce_balance (its
     class weights, (1 / frequency) ** balance of each class's pixels in the training labels,
     scaled to a pixel mean of 1: :func:`balanced_class_weights`; 0: all 1); balanced_mask_bce (a
-    mask's BCE as the mean of its positives' and its negatives' means). column_scale: each input
+    mask's BCE as the mean of its positives' and its negatives' means); mask_points,
+    oversample_ratio, importance_sample_ratio (each matched mask's loss on that many scored
+    pixels chosen by uncertainty, Mask2Former's 12544, 3 and 0.75; 0: every scored pixel).
+    column_scale: each input
     column repeated this many times before the network, and the mask logits (H/4 x
     column_scale*W/4, upsampled bilinearly) averaged back over each column's copies, so that a
     mask cell is 4/column_scale columns wide instead of 4 (a 1-column pole no longer shares its
@@ -105,6 +108,9 @@ class Mask2FormerParams:
     pixel_ce_weight: float = 2.0
     pixel_ce_balance: float = 0.0
     balanced_mask_bce: bool = False
+    mask_points: int = 0
+    oversample_ratio: float = 3.0
+    importance_sample_ratio: float = 0.75
     column_scale: int = 1
     pretrained: str | None = None
 
@@ -171,17 +177,20 @@ def _check(p: Mask2FormerParams) -> None:
     need(p.class_weight + p.mask_weight + p.dice_weight > 0, "class_weight", "not all of class, mask, dice weights 0")
     need(0.0 < p.no_object_weight <= 1.0, "no_object_weight", "a weight in (0, 1]")
     need(0.0 <= p.pixel_ce_balance <= 1.0, "pixel_ce_balance", "an exponent in [0, 1]")
+    need(p.mask_points >= 0, "mask_points", "an integer >= 0 (0: every scored pixel)")
+    need(p.oversample_ratio >= 1.0, "oversample_ratio", "a ratio >= 1")
+    need(0.0 <= p.importance_sample_ratio <= 1.0, "importance_sample_ratio", "a share in [0, 1]")
 
 
 PAPER = Mask2FormerParams(
     backbone="swin", embed_dim=96, depths=(2, 2, 6, 2), num_heads=(3, 6, 12, 24), window_size=7, drop_path_rate=0.3,
     feature_size=256, mask_feature_size=256, encoder_layers=6, encoder_feedforward_dim=1024, hidden_dim=256,
     decoder_layers=9, num_attention_heads=8, dim_feedforward=2048, num_queries=100, train_num_points=12544,
-    pixel_ce_weight=0.0)
+    mask_points=12544, pixel_ce_weight=0.0)
 """Mask2Former Swin-T (Cheng et al. 2022): embed 96, depths 2-2-6-2, heads 3-6-12-24, window 7, 100
 queries, hidden 256, 6 deformable encoder layers, 9 masked-attention decoder layers, 12544 points
-(drawn per image from the labelled pixels here; per mask, by uncertainty, in Mask2Former), and no
-per-pixel loss."""
+(uniform for the matching, by uncertainty for each mask's loss, as Mask2Former; drawn from the
+labelled pixels here), and no per-pixel loss."""
 
 
 # ------------------------------------------------------------------------------------ model
@@ -258,7 +267,9 @@ def loss_weights(params: Mask2FormerParams) -> "LossWeights":
     return LossWeights(class_weight=params.class_weight, mask_weight=params.mask_weight,
                        dice_weight=params.dice_weight, no_object_weight=params.no_object_weight,
                        pixel_ce_weight=params.pixel_ce_weight, num_points=params.train_num_points,
-                       balanced_mask_bce=bool(params.balanced_mask_bce))
+                       balanced_mask_bce=bool(params.balanced_mask_bce), mask_points=params.mask_points,
+                       oversample_ratio=float(params.oversample_ratio),
+                       importance_sample_ratio=float(params.importance_sample_ratio))
 
 
 def build_model(params: Mask2FormerParams, task: str, in_channels: int = 5) -> "Mask2FormerForUniversalSegmentation":
