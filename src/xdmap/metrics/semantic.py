@@ -28,13 +28,13 @@ class ConfusionMatrix:
 
     n_classes: int = N_CLASSES
     ignore: int = labels.IGNORE
-    counts: np.ndarray = field(default=None)
-    missed: np.ndarray = field(default=None)
+    counts: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))  # (0, 0): zeros of n_classes
+    missed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     def __post_init__(self):
-        if self.counts is None:
+        if self.counts.shape == (0, 0):
             self.counts = np.zeros((self.n_classes, self.n_classes), np.int64)
-        if self.missed is None:
+        if self.missed.shape == (0,):
             self.missed = np.zeros(self.n_classes, np.int64)
 
     def accumulate(self, pred: np.ndarray, ref: np.ndarray) -> "ConfusionMatrix":
