@@ -23,7 +23,7 @@ from xdmap.mapping.export import save_ply
 from xdmap.mapping.facing import FacingParams, column_points, front_vote
 from xdmap.geometry.primitives import plate_sdf
 from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, fit_cylinder, ray_cylinder_sdf,
-                               ray_cylinder_sdf_many, ray_heights, top_bound)
+                               ray_cylinder_sdf_many, ray_heights, top_bound, foot_bound)
 from xdmap.mapping.plate_fit import fit_sign
 from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
@@ -133,6 +133,37 @@ def test_a_top_is_bounded_by_its_points_and_the_rays_of_top_views_views():
     assert top_bound(ev, theta0, FitParams(top_views=1)) == pytest.approx(6.0 + 0.25)
     high = Evidence(np.array([[0.05, 0.0, 7.0]]), cams, rays, np.full(5, 1e-3))
     assert top_bound(high, theta0, FitParams(top_views=3)) == pytest.approx(7.0 + 0.25)
+
+
+def test_a_foot_is_bounded_by_its_points_and_the_rays_of_foot_views_views():
+    """The mirror of the top's bound: five views whose rays reach down to 2, 3, 4, 5 and 6 m,
+    points down to 6.5 m: with foot_views 3 the foot may sink to 4 m - foot_margin_m; with 1, to
+    2 m - the margin; points alone set it where they reach lower."""
+    cams = np.array([[10.0, 0.0, 1.5], [0.0, 10.0, 1.5], [-10.0, 0.0, 1.5], [0.0, -10.0, 1.5], [7.0, 7.0, 1.5]])
+    targets = np.c_[np.zeros((5, 2)), [2.0, 3.0, 4.0, 5.0, 6.0]]
+    rays = (targets - cams) / np.linalg.norm(targets - cams, axis=1, keepdims=True)
+    theta0 = np.array([0.0, 0.0, 6.5, 0.1, 7.0, 0.0, 0.0])
+    ev = Evidence(np.array([[0.05, 0.0, 6.5]]), cams, rays, np.full(5, 1e-3))
+    assert foot_bound(ev, theta0, FitParams(foot_views=3)) == pytest.approx(4.0 - 0.25)
+    assert foot_bound(ev, theta0, FitParams(foot_views=1)) == pytest.approx(2.0 - 0.25)
+    low = Evidence(np.array([[0.05, 0.0, 1.0]]), cams, rays, np.full(5, 1e-3))
+    assert foot_bound(low, theta0, FitParams(foot_views=3)) == pytest.approx(1.0 - 0.25)
+
+
+def test_a_hanging_light_is_not_pulled_down_by_one_stray_view():
+    """The evidence of a traffic light on a mast arm in the default run (seq2's local frame, 35
+    detections, 81 points 5.1-6.0 m up, 1520 outline rays; tests/data/light_stray_view.npz). The
+    truth light is 0.93 m tall, 5.32-6.25 m up in the world: 5.13-6.06 m in that frame, whose
+    height offset (-0.19 m) is the median over seq2's sign plates. One view's 28 rays pass its axis
+    1.3 m up: bounded by every view the light reached down to 1.3 m (4.8 m long), bounded by
+    foot_views (3) views it ends within 0.05 m of the truth at both ends."""
+    a = np.load(REPO / "tests" / "data" / "light_stray_view.npz")
+    ev = Evidence(a["points"], np.repeat(a["origins"], a["counts"], axis=0), a["rays"],
+                  np.repeat(a["pixel_rad"], a["counts"]))
+    one_view = fit_cylinder(ev, FitParams(foot_views=1)).params
+    assert one_view["z"] < 1.5
+    p = fit_cylinder(ev, FitParams()).params
+    assert p["z"] == pytest.approx(5.13, abs=0.05) and p["z_top"] == pytest.approx(6.06, abs=0.05)
 
 
 def test_a_post_whose_top_is_hidden_behind_its_sign_stays_within_its_evidence():
