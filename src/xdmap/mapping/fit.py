@@ -14,7 +14,7 @@ the silhouette, the side or a cap's rim: 0), so the ends come from the rim where
 them. Outline points on the image border are not rays (xdmap.detect.masks.edge_points), and a ray
 through the side only asks the cylinder to reach its height: a top above the image pulls no end
 down. Neither end may pass its evidence (the points, and the height the rays of three views
-reach at the axis) by more than a margin (top_bound, foot_bound). With fewer than 3 points the
+reach at the axis) by more than a margin (end_bounds). With fewer than 3 points the
 rays alone fit the cylinder, and the Jacobian's sigmas say how well their views determine it.
 
 Upright shaped plates (signs) are fitted by xdmap.mapping.plate_fit with the same machinery.
@@ -365,34 +365,37 @@ def ray_heights(ev: Evidence, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ev.origins[ok, 2] + t[ok] * ev.rays[ok, 2], view.ravel()
 
 
-def _view_reach(ev: Evidence, xy: np.ndarray, views: int, up: bool) -> list[float]:
-    """[the height that the rays of ``views`` views reach at a vertical axis at xy, upwards (each
-    view's highest ray, the views-th highest of them) or downwards (lowest, views-th lowest); all
-    views where fewer saw it], or [] without rays."""
-    z, view = ray_heights(ev, xy)
-    if not len(z):
-        return []
-    reach = np.sort(np.array([(z[view == v].max() if up else -z[view == v].min()) for v in np.unique(view)]))[::-1]
-    k = float(reach[min(views, len(reach)) - 1])
-    return [k if up else -k]
+def end_bounds(ev: Evidence, theta0: np.ndarray, params: FitParams) -> tuple[float, float]:
+    """(lowest foot, highest top) a cylinder may take: foot_margin_m below the lower of the lowest
+    point and the height that foot_views views' rays reach down to at the start's axis, and
+    top_margin_m above the higher of the highest point and the height that top_views views' rays
+    reach up to there (all views, where fewer saw it). No evidence of an object lies beyond its
+    ends: without the top's bound a top with no rim ray ran away (574 m), and one or two stray
+    views of a taller object behind held it up; without the foot's, one stray detection of
+    something low, whose outline rays passed a traffic light's axis 1.3 m up, stretched the light
+    (hanging 5 m up) down to there (tests/data/light_stray_view.npz)."""
+    lowest = [float(ev.points[:, 2].min())] if len(ev.points) else []
+    highest = [float(ev.points[:, 2].max())] if len(ev.points) else []
+    z, view = ray_heights(ev, theta0[:2])
+    if len(z):
+        n = int(view.max()) + 1
+        up, down = np.full(n, -np.inf), np.full(n, np.inf)
+        np.maximum.at(up, view, z)
+        np.minimum.at(down, view, z)
+        highest.append(float(np.sort(up)[::-1][min(params.top_views, n) - 1]))
+        lowest.append(float(np.sort(down)[min(params.foot_views, n) - 1]))
+    return ((min(lowest) if lowest else float(theta0[2])) - params.foot_margin_m,
+            (max(highest) if highest else float(theta0[4])) + params.top_margin_m)
 
 
 def top_bound(ev: Evidence, theta0: np.ndarray, params: FitParams) -> float:
-    """top_margin_m above the higher of the highest point and the height that top_views views'
-    rays reach at the start's axis (all views, where fewer saw it). No evidence of an object lies
-    above its top; without the bound a top with no rim ray ran away (574 m), and one or two stray
-    views of a taller object behind held it up."""
-    highest = ([float(ev.points[:, 2].max())] if len(ev.points) else []) + _view_reach(ev, theta0[:2], params.top_views, True)
-    return (max(highest) if highest else float(theta0[4])) + params.top_margin_m
+    """The highest top of :func:`end_bounds`."""
+    return end_bounds(ev, theta0, params)[1]
 
 
 def foot_bound(ev: Evidence, theta0: np.ndarray, params: FitParams) -> float:
-    """foot_margin_m below the lower of the lowest point and the height that foot_views views'
-    rays reach down to at the start's axis (all views, where fewer saw it): the mirror of
-    :func:`top_bound`. A traffic light hangs 5 m up; one stray detection of something low whose
-    outline rays passed its axis 1.3 m up stretched it to there (tests/data/light_stray_view.npz)."""
-    lowest = ([float(ev.points[:, 2].min())] if len(ev.points) else []) + _view_reach(ev, theta0[:2], params.foot_views, False)
-    return (min(lowest) if lowest else float(theta0[2])) - params.foot_margin_m
+    """The lowest foot of :func:`end_bounds`."""
+    return end_bounds(ev, theta0, params)[0]
 
 
 def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
@@ -400,8 +403,9 @@ def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
     JACOBIAN_STEP (the default steps scale with the world coordinates and fall below the
     search's tolerance)."""
     tilt = 0.1 if params.fit_tilt else 1e-9
-    lower = np.array([-np.inf, -np.inf, foot_bound(ev, theta0, params), 0.01, -np.inf, -tilt, -tilt])
-    upper = np.array([np.inf, np.inf, np.inf, params.max_radius_m, top_bound(ev, theta0, params), tilt, tilt])
+    foot, top = end_bounds(ev, theta0, params)
+    lower = np.array([-np.inf, -np.inf, foot, 0.01, -np.inf, -tilt, -tilt])
+    upper = np.array([np.inf, np.inf, np.inf, params.max_radius_m, top, tilt, tilt])
     ends0 = theta0[[2, 4]].copy()
 
     def funs(thetas):
