@@ -35,9 +35,9 @@ class RangeProjection:
     row: np.ndarray  # [N] int32, -1 outside the vertical FOV
     col: np.ndarray  # [N] int32
     winner: np.ndarray  # [N] bool: the point holds its pixel
-    depth: np.ndarray | None = None  # [N] float64 range of every point (m), as np.linalg.norm gives it
-    azimuth: np.ndarray | None = None  # [N] float64 atan2(y, x) of every point (rad)
-    elevation_deg: np.ndarray | None = None  # [N] float64 elevation of every point (degrees)
+    depth: np.ndarray  # [N] float64 range of every point (m), as np.linalg.norm gives it
+    azimuth: np.ndarray  # [N] float64 atan2(y, x) of every point (rad)
+    elevation_deg: np.ndarray  # [N] float64 elevation of every point (degrees)
 
     @property
     def valid(self) -> np.ndarray:

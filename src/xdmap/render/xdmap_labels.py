@@ -358,7 +358,10 @@ def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Ele
     if n == 0 or not elements:
         return cls, owner
     W = lidar.columns
-    col = proj.col if proj is not None else lidar.project(xyz)[1]
+    if proj is None:
+        _, col, _, _, azimuth, elevation_deg = lidar.project_angles(xyz)
+    else:
+        col, azimuth, elevation_deg = proj.col, proj.azimuth, proj.elevation_deg
     # points by column (a radix sort: columns fit 16 bits): each element takes a window of columns
     order = np.argsort(col.astype(np.uint16), kind="stable")
     starts = np.r_[0, np.cumsum(np.bincount(col, minlength=W))]
@@ -376,10 +379,7 @@ def label_points(xyz: np.ndarray, T_world_lidar: np.ndarray, elements: list[_Ele
         windows = [(lo, hi)] if hi - lo < W else [(-np.inf, np.inf)]
         windows += [(lo + s, hi + s) for s in (-W, W) if hi - lo < W]  # the same window across the seam
         cand = np.sort(np.concatenate([order[starts[a]:starts[b + 1]] for a, b in _column_runs(lo, hi, W)]))
-        if proj is not None and proj.azimuth is not None and proj.elevation_deg is not None:
-            x, y = angle_coords(proj.azimuth[cand], proj.elevation_deg[cand], lidar)  # the projection's angles
-        else:
-            x, y, _ = image_coords(xyz[cand], lidar)
+        x, y = angle_coords(azimuth[cand], elevation_deg[cand], lidar)  # the projection's angles
         inside = np.logical_or.reduce([(x >= a) & (x <= b) for a, b in windows])
         inside &= (y >= el.y.min() - pad_deg / row_deg - 1.0) & (y <= el.y.max() + pad_deg / row_deg + 1.0)
         cand = cand[inside]
