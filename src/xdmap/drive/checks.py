@@ -14,9 +14,8 @@ import pandas as pd
 
 from xdmap import io
 from xdmap.drive import format as fmt
-from xdmap.drive.format import DriveError, DriveMeta, Scan
+from xdmap.drive.format import WHOLE_FILE, DriveError, DriveMeta, Scan
 
-WHOLE_FILE = "<file>"  # the field of errors about a file as a whole (missing, unreadable)
 QUATERNION_TOLERANCE = 1e-6
 SWEEP_TOLERANCE_S = 1e-6
 RANGE_TOLERANCE_M, RANGE_TOLERANCE_REL = 1e-4, 1e-6  # float32 xyz round a range by ~1e-5 m at 100 m
@@ -82,7 +81,6 @@ def require_unit_quaternions(table: pd.DataFrame, file: str) -> None:
     norm = np.linalg.norm(table[["qx", "qy", "qz", "qw"]].to_numpy(np.float64), axis=1)
     require_range(norm, 1.0 - QUATERNION_TOLERANCE, 1.0 + QUATERNION_TOLERANCE, file, "qx,qy,qz,qw",
                    f"unit quaternions (norm 1 within {QUATERNION_TOLERANCE:g})", what="|q|")
-
 
 
 _NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)

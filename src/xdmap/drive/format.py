@@ -87,6 +87,9 @@ ANNOTATED_OBJECT_COLUMNS = {
 ANNOTATED_SHAPES = ("cylinder", "box", "sphere", "rectangle", "circle", "triangle", "plate")
 
 
+WHOLE_FILE = "<file>"  # the field of errors about a file as a whole (missing, unreadable)
+
+
 class DriveError(ValueError):
     """A drive violates the contract. The message names the file, the field and the expectation."""
 

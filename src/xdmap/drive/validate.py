@@ -430,7 +430,6 @@ def _require_same_frames(poses: pd.DataFrame, frames: pd.DataFrame) -> None:
                  f"{column} = {num(a[bad[0]])} at row {bad[0]}, frames.parquet has {num(b[bad[0]])}" if bad.size else None)
 
 
-
 def _check_frame_files(root: Path, meta: DriveMeta, frames: pd.DataFrame, has_truth: bool) -> tuple[int, int]:
     """Deep checks of every scan, image and per-frame truth file; returns the total point count
     and the number of empty scans."""

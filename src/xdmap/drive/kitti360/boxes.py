@@ -103,7 +103,7 @@ def box_object(box: dict, route_xy: np.ndarray) -> dict:
 
 
 def truth_objects(boxes: list[dict], frames: tuple[int, int], route_xy: np.ndarray) -> pd.DataFrame:
-    """Annotated objects of our classes (see the module doc); what is left out is counted in the log."""
+    """Annotated objects of our classes (see the package doc, xdmap.drive.kitti360); what is left out is counted in the log."""
     rows, skipped = [], {"dynamic": 0, "other class": 0, "window outside the frames": 0}
     for box in boxes:
         if box["semanticId"] not in BOX_CLASSES:

@@ -73,7 +73,7 @@ class Kitti360Import:
 
 def select_frames(layout: Layout, candidates: np.ndarray, trigger: np.ndarray, image_t: np.ndarray | None,
                   posed: tuple[int, int]) -> tuple[np.ndarray, dict[str, list[int]]]:
-    """The frames to write and, per reason, those left out (see the module doc)."""
+    """The frames to write and, per reason, those left out (see the package doc, xdmap.drive.kitti360)."""
     left = {"no timestamp": [], "no image": [], "image not at the trigger": [], "outside the posed range": [],
             "trigger glitch": []}
     kept: list[int] = []

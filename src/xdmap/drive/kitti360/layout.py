@@ -5,16 +5,16 @@ frame range holds."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from xdmap.drive.format import DriveError
+from xdmap.drive.format import WHOLE_FILE, DriveError
 
 
 WORLD_FRAME = "kitti360"
 FRAME_RATE_HZ = 10.0
-WHOLE_FILE = "<file>"
 
 
 class Kitti360Error(DriveError):
@@ -46,7 +46,7 @@ class Layout:
     def poses(self) -> str:
         return f"data_poses/{self.drive}/poses.txt"
 
-    @property
+    @cached_property  # looked up on disk once
     def oxts(self) -> str:
         """The OXTS folder: data_poses/{drive}/oxts (the documented layout) or data_poses_oxts/{drive}/oxts."""
         for rel in (f"data_poses/{self.drive}/oxts", f"data_poses_oxts/{self.drive}/oxts"):
@@ -55,7 +55,7 @@ class Layout:
         raise Kitti360Error(f"data_poses_oxts/{self.drive}/oxts/timestamps.txt", WHOLE_FILE,
                             f"an existing file (or data_poses/{self.drive}/oxts/timestamps.txt)", "no such file")
 
-    @property
+    @cached_property  # looked up on disk once
     def boxes(self) -> str | None:
         for split in ("train_full", "train"):
             rel = f"data_3d_bboxes/{split}/{self.drive}.xml"
@@ -76,7 +76,6 @@ def candidate_frames(layout: Layout, frames: tuple[int, int] | None) -> np.ndarr
                             "{frame:010d}.bin scans" + (f" of frames {frames[0]}..{frames[1]}" if frames else ""),
                             f"none of {len(found)}")
     return out
-
 
 
 def frame_range(first: int | None, last: int | None) -> tuple[int, int] | None:

@@ -103,7 +103,7 @@ def align_gnss(merc: np.ndarray, t: np.ndarray, pose_t: np.ndarray, poses: np.nd
 
 
 def attitude_table(oxts: pd.DataFrame) -> pd.DataFrame:
-    """attitude.parquet rows: the OXTS roll and pitch at every sample (see the module doc)."""
+    """attitude.parquet rows: the OXTS roll and pitch at every sample (see the package doc, xdmap.drive.kitti360)."""
     return pd.DataFrame({"t": oxts["t"].to_numpy(np.float64), "roll": oxts["roll"].to_numpy(np.float64),
                          "pitch": oxts["pitch"].to_numpy(np.float64),
                          "sigma": np.full(len(oxts), SIGMA_TILT_RAD)})
@@ -124,7 +124,7 @@ def body_velocity(oxts: pd.DataFrame) -> np.ndarray:
 
 
 def odometry_table(oxts: pd.DataFrame) -> pd.DataFrame:
-    """Increments between consecutive OXTS samples (see the module doc)."""
+    """Increments between consecutive OXTS samples (see the package doc, xdmap.drive.kitti360)."""
     index, t = oxts["index"].to_numpy(), oxts["t"].to_numpy(np.float64)
     pair = np.flatnonzero(np.diff(index) == 1)
     v, w = body_velocity(oxts), oxts[["wx", "wy", "wz"]].to_numpy(np.float64)
@@ -154,7 +154,7 @@ class OdometryCheck:
 def check_odometry(odometry: pd.DataFrame, pose_t: np.ndarray, poses: np.ndarray, oxts_folder: str,
                    poses_file: str) -> OdometryCheck:
     """Compare the OXTS increments with poses.txt (T_world_vehicle) over the posed span; raise
-    Kitti360Error naming both files when they disagree (see the module doc), warn when nothing overlaps."""
+    Kitti360Error naming both files when they disagree (see the package doc, xdmap.drive.kitti360), warn when nothing overlaps."""
     t0, t1 = odometry["t0"].to_numpy(), odometry["t1"].to_numpy()
     inside = (t0 >= pose_t[0]) & (t1 <= pose_t[-1])
     if not inside.any():
@@ -166,8 +166,7 @@ def check_odometry(odometry: pd.DataFrame, pose_t: np.ndarray, poses: np.ndarray
     P0, P1 = se3.interpolate(pose_t, poses, t0[inside]), se3.interpolate(pose_t, poses, t1[inside])
     truth = se3.compose(se3.inverse(P0), P1)
     err_t, err_r = se3.relative_error(rel, truth)
-    yaw_oxts = np.arctan2(rel[:, 1, 0], rel[:, 0, 0])
-    yaw_poses = np.arctan2(truth[:, 1, 0], truth[:, 0, 0])
+    yaw_oxts, yaw_poses = se3.yaw_of(rel), se3.yaw_of(truth)
     turning = np.abs(yaw_poses) > np.radians(YAW_SIGN_MIN_DEG)
     disagree = int((np.sign(yaw_oxts[turning]) != np.sign(yaw_poses[turning])).sum())
     check = OdometryCheck(int(inside.sum()), float(np.median(err_t)), float(np.degrees(np.median(err_r))),

@@ -3,11 +3,13 @@ timestamps; rotations read from text are checked orthonormal and projected onto 
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
 import numpy as np
 
+from xdmap.drive import checks
 from xdmap.drive.kitti360.layout import Kitti360Error, WHOLE_FILE
 from xdmap.geometry import se3
 
@@ -16,9 +18,8 @@ ROTATION_TOLERANCE = 1e-3
 _TIMESTAMP = re.compile(r"^(\d{4}-\d{2}-\d{2}) (\d{2}:\d{2}:\d{2}(?:\.\d{1,9})?)$")
 
 
-def short(value: object, limit: int = 60) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+short = functools.partial(checks.short, limit=60)
+"""repr(value), cut to 60 characters (xdmap.drive.checks.short)."""
 
 
 def text_lines(root: Path, rel: str) -> list[str]:

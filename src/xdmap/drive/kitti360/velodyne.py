@@ -22,7 +22,7 @@ MAX_RANGE_M = 120.0  # HDL-64E datasheet
 _UPPER = 2.0 - np.arange(32) / 3.0
 HDL64E_ELEVATIONS_DEG = np.concatenate([_UPPER, _UPPER[-1] - 0.5 * (np.arange(32) + 1.0)])
 CHECK_RANGE_M, MAX_RESIDUAL_SAMPLES = 20.0, 200_000
-SWEEP_TOLERANCE_S = 1e-7  # intervals this close to the nominal sweep count as equal (ns timestamps, float s)
+JITTER_TOLERANCE_S = 1e-7  # intervals this close to the nominal sweep count as equal (ns timestamps, float s)
 
 
 def read_velodyne(root: Path, rel: str) -> np.ndarray:
@@ -46,7 +46,7 @@ def read_velodyne(root: Path, rel: str) -> np.ndarray:
 def sweep_period(triggers: np.ndarray, nominal: float = NOMINAL_SWEEP_S) -> float:
     """The nominal sweep, shortened to the shortest trigger interval if jitter brings two closer."""
     gaps = np.diff(np.asarray(triggers, np.float64))
-    sweep = float(gaps.min()) if gaps.size and gaps.min() < nominal - SWEEP_TOLERANCE_S else nominal
+    sweep = float(gaps.min()) if gaps.size and gaps.min() < nominal - JITTER_TOLERANCE_S else nominal
     if sweep < nominal:
         log.info("sweep period %.6f s instead of the nominal %.3f s: the shortest trigger interval (timestamp "
                  "jitter; points' times at the rear are off by up to %.1f ms)", sweep, nominal, (nominal - sweep) * 500)
@@ -72,16 +72,14 @@ class ScanStats:
 
 
 def velodyne_scan(points: np.ndarray, t_trigger: float, lidar: SphericalLidar, stats: ScanStats) -> Scan:
-    """A contract Scan from [N,4] velodyne points: per-point time, ring and column (see the module doc)."""
+    """A contract Scan from [N,4] velodyne points: per-point time, ring and column (see the package doc, xdmap.drive.kitti360)."""
     xyz64 = points[:, :3].astype(np.float64)
     rng = np.linalg.norm(xyz64, axis=1)
     keep = (rng > 0.0) & (rng >= lidar.min_range_m) & (rng <= lidar.max_range_m)
     stats.points += len(points)
     stats.at_origin_or_far += int((~keep).sum())
     points, xyz64, rng = points[keep], xyz64[keep], rng[keep]
-    az = np.arctan2(xyz64[:, 1], xyz64[:, 0])
-    elevation = np.degrees(np.arctan2(xyz64[:, 2], np.hypot(xyz64[:, 0], xyz64[:, 1])))
-    _, column, _, valid = lidar.project(xyz64)
+    _, column, _, valid, az, elevation = lidar.project_angles(xyz64)
     ring = nearest_ring(elevation, lidar.elevations_deg)
     stats.outside_fov += int((~valid).sum())
     if sum(len(r) for r in stats.residuals) < MAX_RESIDUAL_SAMPLES:
@@ -96,7 +94,6 @@ def velodyne_scan(points: np.ndarray, t_trigger: float, lidar: SphericalLidar, s
     return Scan(xyz=np.ascontiguousarray(points[:, :3], dtype=np.float32),
                 intensity=np.clip(reflectance, 0.0, 1.0).astype(np.float32),
                 t=t.astype(np.float64), ring=ring, column=column.astype(np.uint16))
-
 
 
 def log_scans(drive: str, stats: ScanStats) -> None:
