@@ -23,7 +23,6 @@ import jsonschema
 import numpy as np
 import yaml
 
-from xdmap import io
 from xdmap.drive.kitti360.layout import FRAME_RATE_HZ as KITTI360_RATE_HZ
 from xdmap.geometry import polygons
 from xdmap.variants import TASKS, Variant
@@ -390,6 +389,8 @@ def load_config(path: str | Path) -> dict[str, Any]:
 
 def save_config(path: str | Path, config: dict) -> None:
     """The effective configuration (validated, defaults filled in) beside the results, atomically."""
+    from xdmap import io  # pandas and pyarrow: not for the Snakefile's parse, which imports this module
+
     io.save_yaml(path, dict(config))
 
 

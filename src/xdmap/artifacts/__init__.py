@@ -47,14 +47,14 @@ End products in the formats of other tools have their writers beside the format:
 ``figures/*.png`` (xdmap.plotting.save).
 """
 
-from xdmap.artifacts.core import (ArtifactError, RecordArtifact, TableArtifact, by_key, by_sequence, check_keys,
+from xdmap.artifacts.core import (ArtifactError, RecordArtifact, TableArtifact, by_sequence, check_keys,
                                   load_records, load_tables, regular_file)
 from xdmap.artifacts.frames import FrameStack
 from xdmap.artifacts.schemas import (CITY_MAP, CITY_REJECTED, DETECTIONS, DRIVE_SUMMARY, KITTI360_IMPORT,
                                      LABEL_DISTANCE, LABEL_LOSSES, MAP, MAP_COUNTS, MAP_ERRORS, ODOMETRY_STEPS,
                                      POSE_QUALITY, POSES, REJECTED, REPROJECTION, SPLIT, SPLIT_CHECK)
 
-__all__ = ["ArtifactError", "RecordArtifact", "TableArtifact", "by_key", "by_sequence", "check_keys", "load_records",
+__all__ = ["ArtifactError", "RecordArtifact", "TableArtifact", "by_sequence", "check_keys", "load_records",
            "load_tables", "regular_file", "FrameStack", "CITY_MAP", "CITY_REJECTED", "DETECTIONS", "DRIVE_SUMMARY",
            "KITTI360_IMPORT", "LABEL_DISTANCE", "LABEL_LOSSES", "MAP", "MAP_COUNTS", "MAP_ERRORS", "ODOMETRY_STEPS",
            "POSE_QUALITY", "POSES", "REJECTED", "REPROJECTION", "SPLIT", "SPLIT_CHECK"]

@@ -19,7 +19,7 @@ import numpy as np
 from xdmap import io
 from xdmap.artifacts.core import ArtifactError, check_keys, regular_file
 
-NPZ_META = "_artifact"
+_NPZ_META = "_artifact"
 
 _UNREADABLE = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)  # what a damaged archive raises
 
@@ -97,7 +97,7 @@ def write_frames(path: str | Path, identity: dict, frames: Iterable[tuple[int, d
         add("frames", np.array(numbers, np.int64))
         if lengths is not None:
             add("point_offsets", np.array(offsets, np.int64))
-        add(NPZ_META, np.array([json.dumps(identity, sort_keys=True)]))
+        add(_NPZ_META, np.array([json.dumps(identity, sort_keys=True)]))
     return len(numbers)
 
 
@@ -109,7 +109,7 @@ def open_frames(path: str | Path, kind: str, keys: tuple[str, ...], expect: dict
     regular_file(path, f"a {kind} archive (.npz)")
     try:
         archive = io.NpzMembers(path)
-        record = archive.read(NPZ_META) if NPZ_META in archive.names else None
+        record = archive.read(_NPZ_META) if _NPZ_META in archive.names else None
         identity = json.loads(str(record.reshape(-1)[0])) if record is not None else {}
     except (*_UNREADABLE, IndexError) as err:
         raise ArtifactError(path, "file", f"a readable NPZ {kind} archive", repr(err)) from err
@@ -129,4 +129,3 @@ def open_frames(path: str | Path, kind: str, keys: tuple[str, ...], expect: dict
             raise ArtifactError(path, name, f"{dtype} with {ndim} dimension(s)", f"{a.dtype} of shape {a.shape}")
         arrays[name] = a
     return {**keyed, "image_shape": tuple(shape)}, identity, archive, arrays
-

@@ -47,7 +47,6 @@ def _pose_values(table: pd.DataFrame, path) -> None:
         first_bad(path, table, ~(np.isfinite(v) & (v > 0)), name, "a finite stated sigma > 0", "frame")
 
 
-
 def _columns(spec: dict[str, pa.DataType]) -> tuple[tuple[str, pa.DataType], ...]:
     return tuple(spec.items())
 

@@ -41,4 +41,3 @@ class Poses:
         (the half sweeps of the first and last scans)."""
         t, T = RawDrive.poses_matrix(self.table)
         return PoseTrack(t, T, margin_s=float(np.median(np.diff(t))) if len(t) > 1 else 1.0)
-

@@ -79,4 +79,3 @@ def load_inputs(path: str | Path, **expect: str) -> NetworkInputs:
                              FrameStack(archive, "valid", "bool", F, frame_shape=(H, W)))
     except ValueError as err:
         raise ArtifactError(path, "arrays", "consistent frame counts and image sizes", str(err)) from err
-

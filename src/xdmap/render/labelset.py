@@ -148,4 +148,3 @@ def load_labels(path: str | Path, **expect: str) -> SequenceLabels:
         return SequenceLabels(keys["variant"], keys["sequence"], small["frames"], point_offsets=offsets, **stacks)
     except ValueError as err:
         raise ArtifactError(path, "arrays", "consistent frame and point counts", str(err)) from err
-

@@ -84,7 +84,6 @@ def load_label_quality(path: str | Path) -> tuple[dict[str, str], LabelQuality]:
     return keys, LabelQuality(confusion, pq)
 
 
-
 def label_quality(drive: RawDrive, rendered: SequenceLabels, track: PoseTrack,
                   panoptic_min_points: int = 1) -> LabelQuality:
     """The confusion matrices and panoptic counts of one variant's labels (see the module doc)."""
