@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -107,3 +107,26 @@ def test_distinct_cells_and_bins_get_distinct_keys(cells, b):
     assert len(np.unique(keys)) == len(np.unique(cells, axis=0))
     other = clouds.voxel_keys(points, 0.25, (bins + 1) % 32, 32)
     assert not set(keys.tolist()) & set(other.tolist())
+
+
+def test_smallest_eigenvector_known_answers():
+    cov = np.stack([np.diag([3.0, 2.0, 1.0]), np.diag([1.0, 5.0, 0.5]), np.eye(3), np.zeros((3, 3))])
+    vector, spread = clouds.smallest_eigenvector(cov)
+    assert np.allclose(np.abs(vector[:2]), [[0, 0, 1], [0, 0, 1]], atol=1e-12)
+    assert np.allclose(spread[:2], [2.0 / 3.0, 1.0 / 5.0])
+    assert vector[2:].tolist() == [[0.0, 0.0, 0.0]] * 2 and spread[2:].tolist() == [0.0, 0.0]  # no plane at all
+
+
+@settings(max_examples=60)
+@given(arrays(np.float64, (3, 3), elements=st.floats(-1.0, 1.0)), st.floats(1e-3, 1.0), st.floats(1e-3, 1.0),
+       st.floats(1e-4, 1.0))
+def test_smallest_eigenvector_agrees_with_lapack(basis, large, middle, small):
+    """Of a symmetric matrix with distinct eigenvalues, the closed form gives eigh's vector and spread."""
+    q = np.linalg.qr(basis + 3.0 * np.eye(3))[0]  # an orthonormal basis
+    values = np.sort([large, middle, small])
+    assume(np.min(np.diff(values)) > 1e-3 * values[-1])
+    cov = (q * values) @ q.T
+    vector, spread = clouds.smallest_eigenvector(cov[None])
+    w, v = np.linalg.eigh(cov)
+    assert abs(abs(float(vector[0] @ v[:, 0])) - 1.0) < 1e-9
+    assert spread[0] == pytest.approx(w[1] / w[2], rel=1e-9, abs=1e-12)

@@ -104,3 +104,25 @@ def test_points_at_the_reference_time_do_not_move(yaw_rate, speed, dt):
     there = compensate(points, np.full(50, 1.0 + dt), 1.0, track, T_VL, time_step_s=1e-9)
     back = compensate(there, np.full(50, 1.0), 1.0 + dt, track, T_VL, time_step_s=1e-9)
     assert np.allclose(back, points, atol=1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-0.2, 0.2), st.floats(-0.2, 0.2), st.floats(-0.5, 0.5), st.floats(-2.0, 2.0),
+       st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=8))
+def test_a_point_moved_by_its_share_of_a_motion(rx, ry, rz, tx, shares):
+    """move_scaled maps point i by scale_motion(rel, s_i): the vectorised Rodrigues rotation
+    equals the matrices one by one, and matches the constant-velocity deskew of compensate."""
+    from scipy.spatial.transform import Rotation
+
+    from xdmap.motion import move_scaled
+
+    rel = se3.make(Rotation.from_rotvec([rx, ry, rz]).as_matrix(), [tx, 0.3 * tx, -0.1])
+    s = np.array(shares)
+    points = np.c_[np.linspace(-30, 30, len(s)), np.linspace(5, -5, len(s)), np.full(len(s), 1.5)]
+    moved = move_scaled(rel, s, points)
+    one_by_one = np.stack([se3.apply(scale_motion(rel, si), p[None])[0] for si, p in zip(s, points)])
+    assert np.allclose(moved, one_by_one, atol=1e-9)
+    track = constant_velocity_track(1.0, rel, 0.1, 0.1)
+    t = 1.0 + 0.1 * s
+    deskewed = se3.apply(T_VL, compensate(points, t, 1.0, track, T_VL, time_step_s=1e-12))
+    assert np.allclose(move_scaled(rel, s, se3.apply(T_VL, points)), deskewed, atol=1e-6)

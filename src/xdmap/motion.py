@@ -34,6 +34,23 @@ def scale_motion(rel: np.ndarray, s: float | np.ndarray) -> np.ndarray:
     return out[0] if np.ndim(s) == 0 else out
 
 
+def move_scaled(rel: np.ndarray, s: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Each point moved by its own fraction of a motion: row i of points [N,3] (m) mapped by
+    ``scale_motion(rel, s[i])`` (s [N] float), in one vectorised Rodrigues rotation about the
+    motion's axis, not N matrices. Returns [N,3] float64."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    s = np.asarray(s, dtype=np.float64).reshape(len(points))
+    rotvec = Rotation.from_matrix(rel[:3, :3]).as_rotvec()
+    angle = float(np.linalg.norm(rotvec))
+    out = points.copy()
+    if angle > 0.0:
+        k = rotvec / angle
+        theta = s * angle
+        cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        out = points * cos + np.cross(k, points) * sin + np.outer(points @ k, k) * (1.0 - cos)
+    return out + s[:, None] * rel[:3, 3]
+
+
 @dataclass(frozen=True, eq=False)
 class PoseTrack:
     """T_world_vehicle known at times t; queried anywhere in [t[0] - margin_s, t[-1] + margin_s].

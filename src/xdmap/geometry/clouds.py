@@ -107,11 +107,45 @@ def normals(points: np.ndarray, k: int = 20, radius_m: float = np.inf, at: np.nd
     ok = n >= 3
     if ok.any():
         neighbours = points[np.where(found[ok], index[ok], 0)]  # [m,k,3]
-        w = found[ok].astype(np.float64)[:, :, None]
-        mean = (neighbours * w).sum(axis=1) / n[ok, None]
-        d = (neighbours - mean[:, None, :]) * w
+        w = found[ok].astype(np.float64)  # [m,k]
+        mean = np.einsum("mkj,mk->mj", neighbours, w) / n[ok, None]
+        d = (neighbours - mean[:, None, :]) * w[:, :, None]
         cov = np.matmul(d.transpose(0, 2, 1), d)  # [m,3,3], k-fold sums in a fixed order
-        values, vectors = np.linalg.eigh(cov)  # eigenvalues ascending
-        out[ok] = vectors[:, :, 0]
-        spread[ok] = values[:, 1] / np.maximum(values[:, 2], np.finfo(np.float64).tiny)
+        out[ok], spread[ok] = smallest_eigenvector(cov)
     return (out, spread) if return_spread else out
+
+
+def smallest_eigenvector(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The unit eigenvector of the smallest eigenvalue of each symmetric 3x3 matrix [M,3,3], and
+    the spread [M] (middle over largest eigenvalue), in closed form: the eigenvalues from the
+    trigonometric solution of the characteristic cubic, the eigenvector as the longest cross
+    product of two rows of cov - lambda_min I. A batch of LAPACK calls (``np.linalg.eigh``) costs
+    2.6 times as much for 3x3 matrices. The vector agrees with eigh's to about 1e-7 rad where
+    the smallest eigenvalue is 1e-4 of the largest (a plane of 20 points with 1 cm noise over
+    1 m). For a multiple of the identity (or zero) it is [0, 0, 0] with spread 0, so the normal
+    constrains nothing; where the two smallest eigenvalues coincide (points on a line) the
+    normal is undefined and the spread near 0 says so. Sign arbitrary."""
+    cov = np.asarray(cov, dtype=np.float64)
+    a00, a11, a22 = cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2]
+    a01, a02, a12 = cov[:, 0, 1], cov[:, 0, 2], cov[:, 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 ** 2 + b11 ** 2 + b22 ** 2 + 2.0 * (a01 ** 2 + a02 ** 2 + a12 ** 2)) / 6.0)
+    scale = np.where(p > 0, p, 1.0)
+    det = (b00 * (b11 * b22 - a12 ** 2) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)) / scale ** 3
+    phi = np.arccos(np.clip(det / 2.0, -1.0, 1.0)) / 3.0
+    largest = q + 2.0 * p * np.cos(phi)
+    smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    middle = 3.0 * q - largest - smallest
+    rows = cov - smallest[:, None, None] * np.eye(3)
+    crosses = np.stack([np.cross(rows[:, 0], rows[:, 1]), np.cross(rows[:, 0], rows[:, 2]),
+                        np.cross(rows[:, 1], rows[:, 2])], axis=1)  # [M,3,3]
+    length = np.linalg.norm(crosses, axis=2)
+    best = np.argmax(length, axis=1)
+    pick = np.arange(len(cov))
+    vector, norm = crosses[pick, best], length[pick, best]
+    # with two equal smallest eigenvalues the rows span one line and every cross product vanishes
+    good = norm > 1e-9 * np.maximum(largest, np.finfo(np.float64).tiny) ** 2
+    vector = np.where(good[:, None], vector / np.where(good, norm, 1.0)[:, None], 0.0)
+    spread = np.where(good, np.clip(middle, 0.0, None) / np.maximum(largest, np.finfo(np.float64).tiny), 0.0)
+    return vector, spread

@@ -11,6 +11,9 @@ For each new frame k+1:
   4. register them into the local map with a robust point-to-plane ICP (:mod:`xdmap.poses.icp`),
      starting from the current pose in the odometry frame times the motion;
   5. repeat 3-4 with the refined motion (``deskew_iterations`` times), then add the scan to the map.
+     Deskewing again inside the ICP loop instead (each iteration with its own motion) took 3.8
+     iterations a frame against 5.8 but, in seq6's pivot turn (14 deg a frame at 1 m/s), settled
+     on motions up to 29 cm wrong: the fused RPE(10 m) went from 1.36 to 1.66 cm.
 The local map (:class:`LocalMap`) lives in the odometry frame (the frame of the first scan) as
 the voxel sums of the last ``local_map_scans`` scans; the target is the union's voxel means,
 each with a normal from its 20 nearest means, fitted when the voxel appears and refitted every
@@ -30,7 +33,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from xdmap.geometry import clouds, se3
-from xdmap.motion import compensate, constant_velocity_track, scale_motion
+from xdmap.motion import move_scaled, scale_motion
 from xdmap.poses import icp
 from xdmap.poses.wheel import WheelOdometry
 
@@ -47,7 +50,7 @@ class IcpParams:
     voxel_m: float = 0.25
     max_correspondence_m: float = 1.0
     normal_radius_m: float = 1.2
-    normal_refit_scans: int = 5
+    normal_refit_scans: int = 10
     max_iterations: int = 30
     converged_m: float = 1e-4
     converged_deg: float = 1e-3
@@ -112,7 +115,7 @@ class LocalMap:
         normals, due = np.zeros((len(keys), 3)), np.zeros(len(keys), np.int64)
         normals[known], due[known] = self.normal_values[pos[known]], self.normal_due[pos[known]]
         fit = np.flatnonzero(~known | (due <= self.added))
-        tree = cKDTree(means)
+        tree = cKDTree(means, balanced_tree=False, compact_nodes=False)  # twice as fast to build, as fast to query
         normals[fit], spread = clouds.normals(means, NORMAL_NEIGHBOURS, self.normal_radius_m, at=fit, tree=tree,
                                               return_spread=True)
         # a voxel whose neighbours are few or lie on one line (a new voxel seen by one ring) tries again next scan
@@ -141,9 +144,9 @@ class LidarOdometry:
 
     def deskew(self, xyz: np.ndarray, t: np.ndarray, t_ref: float, motion: np.ndarray, dt: float) -> np.ndarray:
         """Points of a raw scan (or its voxel means, at their mean times) in the vehicle frame at
-        t_ref, deskewed with motion per dt."""
-        track = constant_velocity_track(t_ref, motion, dt, self.margin)
-        return se3.apply(self.T_vehicle_lidar, compensate(xyz, t, t_ref, track, self.T_vehicle_lidar))
+        t_ref, deskewed with motion per dt: a point measured at t moved by the share (t - t_ref) / dt
+        of the motion (constant velocity, as :func:`xdmap.motion.constant_velocity_track`)."""
+        return move_scaled(motion, (np.asarray(t, dtype=np.float64) - t_ref) / dt, se3.apply(self.T_vehicle_lidar, xyz))
 
     def _predict(self, t: float, dt: float) -> tuple[np.ndarray, str]:
         rel = self.wheel.relative(self.prev_t, t) if self.wheel is not None else None

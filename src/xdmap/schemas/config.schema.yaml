@@ -321,7 +321,7 @@ $defs:
           voxel_m: {type: number, exclusiveMinimum: 0, maximum: 5, default: 0.25, description: "Voxel size of the scans' means and of the local map (m); the map's int64 voxel keys reach +-2^20 voxels (262 km at 0.25 m) from a chunk's first frame."}
           max_correspondence_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.0, description: Largest point-to-map distance of a correspondence (m).}
           normal_radius_m: {type: number, exclusiveMinimum: 0, maximum: 10, default: 1.2, description: "A map voxel's normal is fitted to its 20 nearest voxel means within this radius (m); zero (no constraint) with fewer than 3."}
-          normal_refit_scans: {type: integer, minimum: 1, maximum: 100, default: 5, description: "A map voxel's normal is fitted when the voxel appears and refitted every this many scans, so that a frame fits the new voxels and a share of the old, not the whole map."}
+          normal_refit_scans: {type: integer, minimum: 1, maximum: 100, default: 10, description: "A map voxel's normal is fitted when the voxel appears and refitted every this many scans, so that a frame fits the new voxels and a share of the old, not the whole map."}
           max_iterations: {type: integer, minimum: 1, maximum: 1000, default: 30, description: ICP iterations per registration at most.}
           converged_m: {type: number, minimum: 0, maximum: 1, default: 0.0001, description: "ICP stops once an update moves the scan's centroid less than this (m) and turns it less than converged_deg."}
           converged_deg: {type: number, minimum: 0, maximum: 1, default: 0.001, description: "ICP stops once an update turns the scan less than this (deg) and moves it less than converged_m."}
