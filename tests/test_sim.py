@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.conftest import straight_city, straight_trajectory
 from xdmap import labels
@@ -252,3 +254,29 @@ def test_pixels_of_boxes_known_bounds():
     assert rows.min() == np.floor(uv[:, 1].min()) - sensors.BOX_PAD_PX
     assert not sensors.pixels_of_boxes(camera, np.eye(4), [box * [1, 1, -1]]).any()  # behind the camera
     assert sensors.pixels_of_boxes(camera, np.eye(4), [box - [0, 0, 10.0]]).all()  # across the image plane
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(30.0, 150.0), st.sampled_from([-1.0, 1.0]))
+def test_the_car_turns_no_tighter_than_a_car_can(turn_deg, side):
+    """A lane with a sharp corner (up to 150 deg) is driven on arcs of at least the car's minimum
+    turning radius, with the steering ramped, to the lane's end, no further from the corner than
+    an arc of that radius tangent to both legs (and 1 m of steering ramp)."""
+    from scipy.spatial import cKDTree
+
+    from xdmap.sim import polyline
+    from xdmap.sim.trajectory import MIN_TURN_RADIUS_M, STEP_M, follow
+
+    a = np.radians(turn_deg) * side
+    leg = np.arange(0.0, 60.0, 2.0)[:, None]
+    lane = np.vstack([np.c_[leg[:, 0] - 60.0, np.zeros(len(leg))], leg[1:] * [np.cos(a), np.sin(a)]])
+    lane = polyline.resample(np.vstack([lane, 60.0 * np.array([[np.cos(a), np.sin(a)]])]), STEP_M)
+    path = follow(lane)
+    yaw = np.unwrap(np.arctan2(*np.diff(path, axis=0).T[::-1]))
+    curvature = np.abs(np.diff(yaw)) / STEP_M
+    assert curvature.max() <= 1.0 / MIN_TURN_RADIUS_M + 1e-9
+    assert np.abs(np.diff(curvature)).max() <= STEP_M / (MIN_TURN_RADIUS_M * 3.0) + 1e-9  # the steering ramps
+    assert np.hypot(*(path[-1] - lane[-1])) < 2 * STEP_M
+    fillet = MIN_TURN_RADIUS_M * (1.0 / np.cos(np.radians(turn_deg) / 2.0) - 1.0)  # corner to a tangent arc of that radius
+    assert cKDTree(lane).query(path)[0].max() < fillet + 1.0
+    assert yaw[-1] - yaw[0] == pytest.approx(a, abs=np.radians(2.0))

@@ -1,7 +1,12 @@
 """The ego trajectory: the shortest road path through the route's junctions, on the right
-lane, smoothed through the turns, with a speed profile that respects lateral and
-longitudinal acceleration limits. Poses are continuous in time, so every LiDAR column can
-be given its own pose."""
+lane, smoothed through the turns and driven as a car drives it (:func:`follow`: it steers
+toward a point ahead on the lane, its curvature and steering rate bounded), with a speed
+profile that respects lateral and longitudinal acceleration limits. Poses are continuous in
+time, so every LiDAR column can be given its own pose.
+
+Without the steering bounds, the lane offset of a sharp junction corner (seq6's 118 deg right
+turn) left a cusp that smoothing turned into a 0.42 m turning radius, driven at 135 deg/s of
+yaw: no car turns so, and the LiDAR odometry's constant-velocity deskew could not follow it."""
 
 from __future__ import annotations
 
@@ -20,6 +25,9 @@ STEP_M = 0.25
 SMOOTH_SIGMA_M = 4.0
 LATERAL_ACCEL = 2.0  # m/s^2 in turns
 LONGITUDINAL_ACCEL = 1.5  # m/s^2
+MIN_TURN_RADIUS_M = 6.0  # a passenger car's, at the rear axle (a turning circle of about 11 m kerb to kerb)
+STEER_RAMP_M = 3.0  # the distance over which the steering goes from straight to full lock
+LOOKAHEAD_M = 6.0  # pure pursuit's look-ahead along the lane
 
 
 class RouteError(ValueError):
@@ -80,6 +88,37 @@ class Trajectory:
         return np.interp(times, self.t, ds_dt)
 
 
+def follow(lane: np.ndarray, step_m: float = STEP_M, lookahead_m: float = LOOKAHEAD_M,
+           min_radius_m: float = MIN_TURN_RADIUS_M, ramp_m: float = STEER_RAMP_M) -> np.ndarray:
+    """The path [M,2] (m, one point every step_m) of a car that starts at lane[0] ([N,2], m)
+    heading along it and steers by pure pursuit toward the lane point lookahead_m ahead of its
+    nearest one, its curvature at most 1 / min_radius_m and changing by at most that much per
+    ramp_m of travel, until it is abreast of the lane's end. Each step is an exact arc."""
+    s = polyline.arc_length(lane)
+    k_max, dk_max = 1.0 / min_radius_m, step_m / (min_radius_m * ramp_m)
+    pos = np.array(lane[0], dtype=np.float64)
+    heading = float(np.arctan2(*(lane[1] - lane[0])[::-1]))
+    kappa, nearest, out = 0.0, 0, [pos.copy()]
+    for _ in range(int(4 * s[-1] / step_m) + 100):  # the path of a car that keeps up with the lane ends well before
+        ahead = lane[nearest:nearest + int(np.ceil(4 * lookahead_m / step_m)) + 2]
+        nearest += int(np.argmin(np.sum((ahead - pos) ** 2, axis=1)))
+        if nearest == len(lane) - 1:
+            return np.array(out)
+        s_target = min(s[nearest] + lookahead_m, s[-1])
+        target = np.array([np.interp(s_target, s, lane[:, 0]), np.interp(s_target, s, lane[:, 1])])
+        to = target - pos
+        alpha = np.arctan2(to[1], to[0]) - heading
+        alpha = (alpha + np.pi) % (2 * np.pi) - np.pi
+        wanted = 2.0 * np.sin(alpha) / max(float(np.hypot(*to)), 1e-9)
+        kappa = float(np.clip(np.clip(wanted, kappa - dk_max, kappa + dk_max), -k_max, k_max))
+        mid = heading + 0.5 * kappa * step_m
+        chord = step_m if kappa == 0.0 else 2.0 * np.sin(0.5 * kappa * step_m) / kappa
+        pos = pos + chord * np.array([np.cos(mid), np.sin(mid)])
+        heading += kappa * step_m
+        out.append(pos.copy())
+    raise RouteError(f"trajectory: the car did not reach the end of its {s[-1]:.0f} m lane")
+
+
 def drive(city: City, route: list[tuple[int, int]], cruise_mps: float) -> Trajectory:
     edges = route_edges(city, route)
     pieces = [city.polylines[e] if d > 0 else city.polylines[e][::-1] for e, d in edges]
@@ -87,7 +126,7 @@ def drive(city: City, route: list[tuple[int, int]], cruise_mps: float) -> Trajec
     centre = polyline.resample(centre, STEP_M)
     lane = centre - polyline.left_normals(centre) * city.params.lane_width_m / 2.0
     smooth = gaussian_filter1d(lane, SMOOTH_SIGMA_M / STEP_M, axis=0, mode="nearest")
-    smooth = polyline.resample(smooth, STEP_M)
+    smooth = polyline.resample(follow(polyline.resample(smooth, STEP_M)), STEP_M)
     s = polyline.arc_length(smooth)
     tangent = polyline.tangents(smooth)
     yaw = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
