@@ -483,15 +483,15 @@ def _seq_map(xy: list[tuple[float, float]], cls: list[int] | None = None, n: int
 
 def test_the_city_map_fuses_copies_and_lends_each_sequence_what_only_others_mapped():
     """Two sequences map six shared poles, b's frame 0.4 m east of a's; b alone maps a seventh, and
-    an eighth that a mapped 1.3 m off (beyond fuse_m, so not fused at first): a's view gets the seventh
-    moved 0.4 m west, not the eighth (a copy of its own once aligned), and b's view nothing."""
+    an eighth that a mapped 1.3 m off (0.9 m once b's frame is shifted onto a's: fused): a's view
+    gets the seventh moved 0.4 m west, b's view nothing."""
     from xdmap.mapping.city import CityParams, fuse, sequence_view
 
     shared = [(10.0 * k, 5.0) for k in range(6)]
     a = _seq_map(shared + [(30.0, -7.3)])
     b = _seq_map([(x + 0.4, y) for x, y in shared] + [(25.4, -5.0), (30.4 + 0.9, -7.3)], n=7)
     city = fuse({"a": a, "b": b}, CityParams())
-    assert len(city) == 15 and city["object"].nunique() == 9  # 6 shared, b's two, a's one (1.3 m: not fused)
+    assert len(city) == 15 and city["object"].nunique() == 8  # 7 shared, b's seventh
     assert set(city["sequence"]) == {"a", "b"}
     view = sequence_view(city, "a", CityParams())
     own = city[city["sequence"] == "a"]
@@ -500,10 +500,22 @@ def test_the_city_map_fuses_copies_and_lends_each_sequence_what_only_others_mapp
     assert len(lent) == 1 and lent["x"].iloc[0] == pytest.approx(25.0) and lent["y"].iloc[0] == pytest.approx(-5.0)
     kept = view.set_index("element").loc[own["object"]]
     assert [list(d) for d in kept["detections"]] == [list(d) for d in own["detections"]]  # own fits untouched
-    # b's view: its own 8; a's (30.0, -7.3) moved 0.4 m east lands 0.9 m from b's own (31.3, -7.3),
-    # within fuse_m: a copy, left out
     view_b = sequence_view(city, "b", CityParams())
     assert len(view_b) == 8 and all(len(d) > 0 for d in view_b["detections"])
+
+
+def test_two_frames_further_apart_than_fuse_m_are_shifted_before_matching():
+    """b's frame lies 1.6 m east and 0.3 m north of a's, beyond fuse_m: matched as they are, no pole
+    would be shared; shifted by the median offset of the mutual nearest pairs within shift_m, all
+    six are, and the shift is the frames' offset."""
+    from xdmap.mapping.city import CityParams, _key_points, frame_shift, fuse
+
+    xy = [(10.0 * k, 5.0 + 0.1 * k) for k in range(6)]
+    a, b = _seq_map(xy), _seq_map([(x + 1.6, y + 0.3) for x, y in xy])
+    shift, n = frame_shift(_key_points(a), a["class"].to_numpy(), _key_points(b), b["class"].to_numpy())
+    assert n == 6 and shift == pytest.approx([-1.6, -0.3, 0.0])
+    assert fuse({"a": a, "b": b}, CityParams())["object"].nunique() == 6
+    assert fuse({"a": a, "b": b}, CityParams(shift_m=1.0))["object"].nunique() == 12  # no pair to shift by
 
 
 def test_the_city_map_never_joins_two_elements_of_one_sequence():

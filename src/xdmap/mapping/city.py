@@ -8,8 +8,11 @@ recall from 98.1 to 89.1 % and precision from 89.8 to 75.1 %, and raised the med
 error from 0.14 to 0.41 m. So the city map fuses elements, not observations:
 
 1. **objects**: elements of one class from two sequences closer than ``fuse_m`` (cylinders by
-   axis x, y; plates by centre x, y, z) are copies of one object: mutual nearest pairs, joined
-   transitively, never two elements of one sequence in one object;
+   axis x, y; plates by centre x, y, z), once the second sequence's frame is shifted onto the
+   first's (:func:`frame_shift`), are copies of one object: mutual nearest pairs, joined
+   transitively, never two elements of one sequence in one object. Two frames can lie more
+   than ``fuse_m`` apart: on the default drives with car-like turns, seq3's global error is
+   1.04 m, and matching unshifted left seq3's and seq6's views with 48 and 54 extra poles;
 2. **offsets**: between two sequences' frames near a point, the median difference of their
    copies of the shared objects within ``offset_radius_m`` of it (the ``offset_neighbours``
    nearest where fewer lie within); the fused residual, each shared copy against its partner
@@ -48,10 +51,11 @@ class CityParams:
     fuse_m: float = 1.0
     offset_radius_m: float = 100.0
     offset_neighbours: int = 5
+    shift_m: float = 3.0
 
     @staticmethod
     def from_config(section: dict) -> "CityParams":
-        return CityParams(**{k: section[k] for k in ("fuse_m", "offset_radius_m", "offset_neighbours")})
+        return CityParams(**{k: section[k] for k in ("fuse_m", "offset_radius_m", "offset_neighbours", "shift_m")})
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,6 +101,37 @@ def city_map(sources: list[Source], params: MapParams = MapParams(), city: CityP
     return table, artifacts.CITY_REJECTED.conform(rejected)
 
 
+def _mutual_pairs(key_a: np.ndarray, cls_a: np.ndarray, key_b: np.ndarray, cls_b: np.ndarray,
+                  within_m: float) -> list[tuple[float, int, int]]:
+    """(distance, index in a, index in b) of the mutual nearest elements of one class closer than within_m."""
+    pairs = []
+    for c in np.intersect1d(cls_a, cls_b):
+        ia, ib = np.flatnonzero(cls_a == c), np.flatnonzero(cls_b == c)
+        d_ab, j_ab = cKDTree(key_b[ib]).query(key_a[ia])
+        _, j_ba = cKDTree(key_a[ia]).query(key_b[ib])
+        pairs += [(float(d), int(ia[k]), int(ib[j])) for k, (d, j) in enumerate(zip(d_ab, j_ab))
+                  if d < within_m and j_ba[j] == k]
+    return pairs
+
+
+def frame_shift(key_a: np.ndarray, cls_a: np.ndarray, key_b: np.ndarray, cls_b: np.ndarray,
+                params: CityParams = CityParams()) -> tuple[np.ndarray, int]:
+    """The horizontal shift [3] (m; z 0) that moves sequence b's frame onto a's, and the pairs it
+    rests on: the median of (a - b) over the mutual nearest elements of one class within shift_m
+    (key points [N,3] and classes [N] of each), then again over those within fuse_m once b is
+    shifted by it. Zero with no pair: the frames are taken as they are."""
+    shift = np.zeros(3)
+    pairs = _mutual_pairs(key_a, cls_a, key_b, cls_b, params.shift_m)
+    for within in (params.shift_m, params.fuse_m):
+        if within != params.shift_m:
+            pairs = _mutual_pairs(key_a, cls_a, key_b + shift, cls_b, within)
+        if not pairs:
+            return np.zeros(3), 0
+        ia, ib = np.array([p[1] for p in pairs]), np.array([p[2] for p in pairs])
+        shift = np.r_[np.median(key_a[ia, :2] - key_b[ib, :2], axis=0), 0.0]
+    return shift, len(pairs)
+
+
 def fuse(maps: dict[str, pd.DataFrame], params: CityParams = CityParams()) -> pd.DataFrame:
     """The city map (artifacts.CITY_MAP) of the sequences' maps ({sequence: MAP rows}, in order):
     every element of every sequence with its sequence and the object it is a copy of."""
@@ -107,19 +142,16 @@ def fuse(maps: dict[str, pd.DataFrame], params: CityParams = CityParams()) -> pd
     seq_of = rows["sequence"].to_numpy()
     key, cls = _key_points(rows), rows["class"].to_numpy()
     pairs = []
-    names = list(maps)
+    names = list(dict.fromkeys(seq_of))
     for i, a in enumerate(names):
         for b in names[i + 1:]:
-            for c in np.unique(cls):
-                ia = np.flatnonzero((seq_of == a) & (cls == c))
-                ib = np.flatnonzero((seq_of == b) & (cls == c))
-                if len(ia) == 0 or len(ib) == 0:
-                    continue
-                d_ab, j_ab = cKDTree(key[ib]).query(key[ia])
-                _, j_ba = cKDTree(key[ia]).query(key[ib])
-                for k, (d, j) in enumerate(zip(d_ab, j_ab)):
-                    if d < params.fuse_m and j_ba[j] == k:  # mutual nearest
-                        pairs.append((float(d), int(ia[k]), int(ib[j])))
+            ia, ib = np.flatnonzero(seq_of == a), np.flatnonzero(seq_of == b)
+            shift, n = frame_shift(key[ia], cls[ia], key[ib], cls[ib], params)
+            if n:
+                log.info("city map: %s's frame lies (%.3f, %.3f) m from %s's, from %d shared elements", b,
+                         -shift[0], -shift[1], a, n)
+            pairs += [(d, int(ia[p]), int(ib[q])) for d, p, q in
+                      _mutual_pairs(key[ia], cls[ia], key[ib] + shift, cls[ib], params.fuse_m)]
     parent = np.arange(len(rows))
     members = [{s} for s in seq_of]
 

@@ -363,6 +363,7 @@ $defs:
           fuse_m: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Elements of one class from two sequences closer than this (cylinders by axis x, y; plates by centre) are copies of one object (m)."}
           offset_radius_m: {type: number, exclusiveMinimum: 0, default: 100.0, description: "The offset between two sequences' frames near a borrowed object is the median over their shared objects within this radius (m)."}
           offset_neighbours: {type: integer, minimum: 1, default: 5, description: "Shared objects the offset takes at least (the nearest, where fewer lie within offset_radius_m)."}
+          shift_m: {type: number, exclusiveMinimum: 0, default: 3.0, description: "Before two sequences' elements are matched within fuse_m, the second's frame is shifted onto the first's by the median offset of their mutual nearest elements within this distance (m), refined within fuse_m."}
       gate:
         type: object
         additionalProperties: false
