@@ -280,3 +280,21 @@ def test_the_car_turns_no_tighter_than_a_car_can(turn_deg, side):
     fillet = MIN_TURN_RADIUS_M * (1.0 / np.cos(np.radians(turn_deg) / 2.0) - 1.0)  # corner to a tangent arc of that radius
     assert cKDTree(lane).query(path)[0].max() < fillet + 1.0
     assert yaw[-1] - yaw[0] == pytest.approx(a, abs=np.radians(2.0))
+
+
+def test_the_default_drives_turn_like_a_car():
+    """Every route of the default config is driven at a turning radius of at least the car's and
+    a yaw rate a car reaches (seq6's 118 deg junction corner once made a 0.42 m cusp at 135 deg/s,
+    which broke the LiDAR odometry's deskew)."""
+    from xdmap.config import load_config
+    from xdmap.sim.trajectory import MIN_TURN_RADIUS_M
+
+    config = load_config(Path(__file__).parents[1] / "config" / "config.yaml")
+    cities = {}
+    for name, spec in config["sequences"].items():
+        city = cities.setdefault(spec["city"], city_from_config(spec["city"], config))
+        trajectory = drive(city, [tuple(r) for r in spec["route"]], spec["speed_mps"])
+        curvature = np.abs(np.gradient(trajectory.yaw, trajectory.s))
+        yaw_rate = np.degrees(np.abs(np.gradient(trajectory.yaw, trajectory.t)))
+        assert 1.0 / curvature.max() >= MIN_TURN_RADIUS_M * 0.99, name
+        assert yaw_rate.max() < 40.0, name
