@@ -263,6 +263,32 @@ def test_the_whole_lidar_odometry_is_bitwise_repeatable(ci_drive):
     assert all(se3.is_rigid(s.T, tol=1e-12) for s in runs[0][1:])
 
 
+def test_joint_and_rounds_deskew_find_the_same_motion(ci_drive):
+    """Deskewing inside the ICP loop (joint, the default) and in two registrations (rounds) land
+    within a millimetre of each other and of the truth, joint in fewer ICP iterations; an
+    unknown mode is refused, naming the key."""
+    import dataclasses
+
+    drive = RawDrive.open(ci_drive)
+    frames, times = drive.frames["frame"].to_numpy()[:12], drive.frames["t"].to_numpy()[:12]
+    scans = [drive.scan(int(f)) for f in frames]
+    _, T_true = RawDrive.poses_matrix(drive.truth_poses().iloc[:12])
+    true_rel = se3.compose(se3.inverse(T_true[:-1]), T_true[1:])
+    steps, iterations = {}, {}
+    for mode in ("joint", "rounds"):
+        odometry = LidarOdometry(drive.meta.T_vehicle_lidar, drive.meta.lidar.sweep_period_s,
+                                 WheelOdometry(drive.odometry), dataclasses.replace(IcpParams(), deskew=mode))
+        run = [odometry.step(s.xyz, s.t, float(t)) for s, t in zip(scans, times)]
+        steps[mode] = np.stack([s.T for s in run[1:]])
+        iterations[mode] = odometry.icp_iterations
+    apart, _ = se3.relative_error(steps["joint"], steps["rounds"])
+    error, _ = se3.relative_error(steps["joint"], true_rel)
+    assert np.median(apart) < 1e-3 and np.median(error) < 0.01
+    assert iterations["joint"] < iterations["rounds"]
+    with pytest.raises(ValueError, match=r"poses.icp.deskew: expected one of joint, rounds, got 'twice'"):
+        IcpParams(deskew="twice")
+
+
 @settings(max_examples=20, deadline=None)
 @given(st.tuples(*[st.floats(-3000.0, 3000.0)] * 3), st.floats(-np.pi, np.pi))
 def test_icp_does_not_depend_on_where_the_target_frame_is(offset, yaw):

@@ -15,11 +15,14 @@ The update rotates about the centroid of the moved source points (the sensor's s
 not the target frame's origin: km from that origin the rotation and translation columns of
 the system would be nearly parallel, and the solve loses digits in proportion to the distance.
 It stops when an update moves less than ``converged_m`` and turns less than ``converged_deg``,
-or after ``max_iterations``.
+or after ``max_iterations``. A source that depends on the estimate (a scan deskewed with the
+motion it implies) is given as ``resample`` and drawn again after each update, so that
+deskewing and registration converge in one loop.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,8 +91,11 @@ def _update(target: Target, points: np.ndarray, index: np.ndarray, valid: np.nda
 
 def point_to_plane(source: np.ndarray, target: Target, init: np.ndarray, max_correspondence_m: float,
                    robust_kernel_m: float, max_iterations: int, converged_m: float = 1e-4,
-                   converged_deg: float = 1e-3) -> Result:
-    """Register source points [N,3] (m) onto the target, starting from init [4,4]."""
+                   converged_deg: float = 1e-3,
+                   resample: Callable[[np.ndarray], np.ndarray] | None = None) -> Result:
+    """Register source points [N,3] (m) onto the target, starting from init [4,4]. resample:
+    None, or a function of the estimate T [4,4] giving the source points [N,3] for it (the same
+    N; ``source`` is its value at init), called after each update."""
     source = np.ascontiguousarray(source, dtype=np.float64)
     centroid = source.mean(axis=0) if len(source) else np.zeros(3)
     T = np.asarray(init, dtype=np.float64).copy()
@@ -102,6 +108,8 @@ def point_to_plane(source: np.ndarray, target: Target, init: np.ndarray, max_cor
         center = se3.apply(T, centroid)
         update = _update(target, points, index, valid, robust_kernel_m, center)
         T = se3.orthonormalised(update @ T)
+        if resample is not None:
+            source = np.ascontiguousarray(resample(T), dtype=np.float64)
         points = se3.apply(T, source)
         index, valid, fitness, rmse = _score(target, points, max_correspondence_m)
         moved = np.linalg.norm(se3.apply(update, center) - center)  # the update's translation at the centroid

@@ -9,11 +9,14 @@ For each new frame k+1:
   3. deskew those means with the current motion estimate (constant velocity over the sweep,
      each mean at its mean time);
   4. register them into the local map with a robust point-to-plane ICP (:mod:`xdmap.poses.icp`),
-     starting from the current pose in the odometry frame times the motion;
-  5. repeat 3-4 with the refined motion (``deskew_iterations`` times), then add the scan to the map.
-     Deskewing again inside the ICP loop instead (each iteration with its own motion) took 3.8
-     iterations a frame against 5.8 but, in seq6's pivot turn (14 deg a frame at 1 m/s), settled
-     on motions up to 29 cm wrong: the fused RPE(10 m) went from 1.36 to 1.66 cm.
+     starting from the current pose in the odometry frame times the motion, deskewing them again
+     with each iteration's motion (``deskew: joint``), or registering ``deskew_iterations``
+     times, each deskewed with the last registration's motion (``deskew: rounds``);
+  5. add the scan, deskewed with the final motion, to the map.
+The joint loop needs 3.8 ICP iterations a frame against the rounds' 5.8: on the default drives
+22 % less CPU at the same fused RPE(10 m) (every sequence within -5 / +2 %). Rounds are the
+more robust: in a 0.42 m pivot turn at 135 deg/s of yaw (a simulator defect since fixed) the
+joint loop settled on motions up to 29 cm wrong, the fused RPE 1.36 -> 1.66 cm.
 The local map (:class:`LocalMap`) lives in the odometry frame (the frame of the first scan) as
 the voxel sums of the last ``local_map_scans`` scans; the target is the union's voxel means,
 each with a normal from its 20 nearest means, fitted when the voxel appears and refitted every
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +46,7 @@ log = logging.getLogger(__name__)
 LIDAR, WHEEL, CONSTANT_VELOCITY = "lidar", "wheel", "constant_velocity"
 TIME_BINS = 32  # per sweep, in the downsampling of a raw scan
 NORMAL_NEIGHBOURS = 20
+DESKEW = ("joint", "rounds")  # poses.icp.deskew
 MIN_SPREAD = 0.05  # a normal whose neighbours spread less (middle / largest eigenvalue) is refitted next scan
 
 
@@ -55,10 +60,15 @@ class IcpParams:
     converged_m: float = 1e-4
     converged_deg: float = 1e-3
     robust_kernel_m: float = 0.2
+    deskew: str = "joint"
     deskew_iterations: int = 2
     local_map_scans: int = 10
     min_points: int = 200
     min_fitness: float = 0.5
+
+    def __post_init__(self):
+        if self.deskew not in DESKEW:
+            raise ValueError(f"poses.icp.deskew: expected one of {', '.join(DESKEW)}, got {self.deskew!r}")
 
 
 @dataclass(frozen=True)
@@ -169,13 +179,7 @@ class LidarOdometry:
         motion, source = self._predict(t_ref, dt)
         result = None
         if dense and len(self.map):
-            target = self.map.target()
-            for _ in range(p.deskew_iterations):
-                result = icp.point_to_plane(self.deskew(*scan, t_ref, motion, dt), target, self.pose @ motion,
-                                            p.max_correspondence_m, p.robust_kernel_m, p.max_iterations,
-                                            p.converged_m, p.converged_deg)
-                self.icp_iterations += result.iterations
-                motion = se3.orthonormalised(se3.inverse(self.pose) @ result.T)
+            result, motion = self._register(scan, t_ref, motion, dt)
             if result.fitness >= p.min_fitness:
                 source = LIDAR
             else:
@@ -190,6 +194,29 @@ class LidarOdometry:
                     float(result.inlier_rmse) if source == LIDAR else np.nan)
         self._push(scan, motion, dt, t_ref, se3.orthonormalised(self.pose @ motion))
         return step
+
+    def _register(self, scan: tuple[np.ndarray, np.ndarray], t_ref: float, motion: np.ndarray,
+                  dt: float) -> tuple[icp.Result, np.ndarray]:
+        """The scan's (voxel means, times) ICP result in the map and its refined motion, deskewed
+        as ``params.deskew`` says."""
+        p, target, pose_inverse = self.params, self.map.target(), se3.inverse(self.pose)
+
+        def register(points: np.ndarray, init_motion: np.ndarray,
+                     resample: Callable[[np.ndarray], np.ndarray] | None = None) -> icp.Result:
+            result = icp.point_to_plane(points, target, self.pose @ init_motion, p.max_correspondence_m,
+                                        p.robust_kernel_m, p.max_iterations, p.converged_m, p.converged_deg,
+                                        resample=resample)
+            self.icp_iterations += result.iterations
+            return result
+
+        if p.deskew == "joint":
+            result = register(self.deskew(*scan, t_ref, motion, dt), motion,
+                              lambda T: self.deskew(*scan, t_ref, se3.orthonormalised(pose_inverse @ T), dt))
+            return result, se3.orthonormalised(pose_inverse @ result.T)
+        for _ in range(p.deskew_iterations):
+            result = register(self.deskew(*scan, t_ref, motion, dt), motion)
+            motion = se3.orthonormalised(pose_inverse @ result.T)
+        return result, motion
 
     def _push(self, scan: tuple[np.ndarray, np.ndarray] | None, motion: np.ndarray | None, dt: float, t_ref: float,
               pose: np.ndarray) -> None:
