@@ -280,7 +280,9 @@ def summary(results: str | Path) -> pd.DataFrame:
     RESULTS/benchmarks: its jobs, their CPU time and wall time summed (minutes), the stage's span
     from its first job's start to its last job's end (a job ends when its benchmark file is
     written and starts its wall time before), and the largest peak RSS (MB); then a row
-    ``total`` whose span is the run's. A stage's span includes the other stages beside it."""
+    ``total`` whose span is the run's. A stage's span includes the other stages beside it. The
+    CPU minutes are a lower bound: Snakemake samples a job's CPU every 30 s after its first 15 s,
+    so up to a job's last 30 s go uncounted."""
     rows = []
     for path in sorted((Path(results) / "benchmarks").rglob("*.tsv")):
         rule = path.relative_to(Path(results) / "benchmarks").parts[0].removesuffix(".tsv")
