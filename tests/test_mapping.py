@@ -22,8 +22,8 @@ from xdmap.mapping.build import MapParams, Visibility, build_map, detection_rate
 from xdmap.mapping.export import save_ply
 from xdmap.mapping.facing import FacingParams, column_points, front_vote
 from xdmap.geometry.primitives import plate_sdf
-from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, fit_cylinder, ray_cylinder_sdf,
-                               ray_cylinder_sdf_many, ray_heights, top_bound, foot_bound)
+from xdmap.mapping.fit import (MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, end_bounds, fit_cylinder,
+                               ray_cylinder_sdf, ray_cylinder_sdf_many, ray_heights)
 from xdmap.mapping.plate_fit import fit_sign
 from xdmap.mapping.observations import GateParams, Observation, depth_gate, silhouette_edges
 from xdmap.mapping.quality import map_quality, match, quality_table, summarise, table1
@@ -129,10 +129,10 @@ def test_a_top_is_bounded_by_its_points_and_the_rays_of_top_views_views():
     rays = (targets - cams) / np.linalg.norm(targets - cams, axis=1, keepdims=True)
     theta0 = np.array([0.0, 0.0, 0.0, 0.1, 2.5, 0.0, 0.0])
     ev = Evidence(np.array([[0.05, 0.0, 2.5]]), cams, rays, np.full(5, 1e-3))
-    assert top_bound(ev, theta0, FitParams(top_views=3)) == pytest.approx(4.0 + 0.25)
-    assert top_bound(ev, theta0, FitParams(top_views=1)) == pytest.approx(6.0 + 0.25)
+    assert end_bounds(ev, theta0, FitParams(top_views=3))[1] == pytest.approx(4.0 + 0.25)
+    assert end_bounds(ev, theta0, FitParams(top_views=1))[1] == pytest.approx(6.0 + 0.25)
     high = Evidence(np.array([[0.05, 0.0, 7.0]]), cams, rays, np.full(5, 1e-3))
-    assert top_bound(high, theta0, FitParams(top_views=3)) == pytest.approx(7.0 + 0.25)
+    assert end_bounds(high, theta0, FitParams(top_views=3))[1] == pytest.approx(7.0 + 0.25)
 
 
 def test_a_foot_is_bounded_by_its_points_and_the_rays_of_foot_views_views():
@@ -144,10 +144,10 @@ def test_a_foot_is_bounded_by_its_points_and_the_rays_of_foot_views_views():
     rays = (targets - cams) / np.linalg.norm(targets - cams, axis=1, keepdims=True)
     theta0 = np.array([0.0, 0.0, 6.5, 0.1, 7.0, 0.0, 0.0])
     ev = Evidence(np.array([[0.05, 0.0, 6.5]]), cams, rays, np.full(5, 1e-3))
-    assert foot_bound(ev, theta0, FitParams(foot_views=3)) == pytest.approx(4.0 - 0.25)
-    assert foot_bound(ev, theta0, FitParams(foot_views=1)) == pytest.approx(2.0 - 0.25)
+    assert end_bounds(ev, theta0, FitParams(foot_views=3))[0] == pytest.approx(4.0 - 0.25)
+    assert end_bounds(ev, theta0, FitParams(foot_views=1))[0] == pytest.approx(2.0 - 0.25)
     low = Evidence(np.array([[0.05, 0.0, 1.0]]), cams, rays, np.full(5, 1e-3))
-    assert foot_bound(low, theta0, FitParams(foot_views=3)) == pytest.approx(1.0 - 0.25)
+    assert end_bounds(low, theta0, FitParams(foot_views=3))[0] == pytest.approx(1.0 - 0.25)
 
 
 def test_a_hanging_light_is_not_pulled_down_by_one_stray_view():

@@ -120,16 +120,13 @@ def frame_shift(key_a: np.ndarray, cls_a: np.ndarray, key_b: np.ndarray, cls_b: 
     rests on: the median of (a - b) over the mutual nearest elements of one class within shift_m
     (key points [N,3] and classes [N] of each), then again over those within fuse_m once b is
     shifted by it. Zero with no pair: the frames are taken as they are."""
-    shift = np.zeros(3)
-    pairs = _mutual_pairs(key_a, cls_a, key_b, cls_b, params.shift_m)
-    for within in (params.shift_m, params.fuse_m):
-        if within != params.shift_m:
-            pairs = _mutual_pairs(key_a, cls_a, key_b + shift, cls_b, within)
-        if not pairs:
-            return np.zeros(3), 0
+    def median_shift(pairs: list[tuple[float, int, int]]) -> np.ndarray:
         ia, ib = np.array([p[1] for p in pairs]), np.array([p[2] for p in pairs])
-        shift = np.r_[np.median(key_a[ia, :2] - key_b[ib, :2], axis=0), 0.0]
-    return shift, len(pairs)
+        return np.r_[np.median(key_a[ia, :2] - key_b[ib, :2], axis=0), 0.0]
+
+    coarse = _mutual_pairs(key_a, cls_a, key_b, cls_b, params.shift_m)
+    fine = _mutual_pairs(key_a, cls_a, key_b + median_shift(coarse), cls_b, params.fuse_m) if coarse else []
+    return (median_shift(fine), len(fine)) if fine else (np.zeros(3), 0)
 
 
 def fuse(maps: dict[str, pd.DataFrame], params: CityParams = CityParams()) -> pd.DataFrame:

@@ -388,16 +388,6 @@ def end_bounds(ev: Evidence, theta0: np.ndarray, params: FitParams) -> tuple[flo
             (max(highest) if highest else float(theta0[4])) + params.top_margin_m)
 
 
-def top_bound(ev: Evidence, theta0: np.ndarray, params: FitParams) -> float:
-    """The highest top of :func:`end_bounds`."""
-    return end_bounds(ev, theta0, params)[1]
-
-
-def foot_bound(ev: Evidence, theta0: np.ndarray, params: FitParams) -> float:
-    """The lowest foot of :func:`end_bounds`."""
-    return end_bounds(ev, theta0, params)[0]
-
-
 def _fit_cylinder_once(ev: Evidence, params: FitParams, theta0: np.ndarray):
     """One robust least-squares fit from theta0, its Jacobian by forward differences of
     JACOBIAN_STEP (the default steps scale with the world coordinates and fall below the
