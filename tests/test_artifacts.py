@@ -142,7 +142,8 @@ def test_a_map_of_another_sequence_is_refused(tmp_path):
 def _map_rows() -> pd.DataFrame:
     """A valid map: one pole (cylinder) and one sign (rectangle)."""
     rows = [{c: np.nan for c in artifacts.MAP.names} | dict(element=k + 1, facing="", detections=[1, 2, 3],
-                                                            n_detections=3, n_views=3, n_points=9, n_rays=4, **row)
+                                                            n_detections=3, n_views=3, n_visible=4, n_points=9, n_rays=4,
+                                                            **row)
             for k, row in enumerate([
                 {"class": 1, "shape": "cylinder", "x": 1.0, "y": 2.0, "z": 0.0, "radius": 0.1, "height": 3.0,
                  "tilt_x": 0.0, "tilt_y": 0.0},

@@ -23,7 +23,7 @@ def truth_map(drive: RawDrive) -> pd.DataFrame:
     for _, o in truth_elements(drive.truth_objects()).iterrows():
         row = {c: np.nan for c in artifacts.MAP.names}
         row.update(element=int(o["truth_instance"]), shape=o["shape"], x=o["x"], y=o["y"], z=o["z"],
-                   height=o["height"], n_detections=0, n_views=0, n_points=0, n_rays=0, facing="", detections=[],
+                   height=o["height"], n_detections=0, n_views=0, n_visible=0, n_points=0, n_rays=0, facing="", detections=[],
                    **{"class": int(o["label"])})
         if o["shape"] == "cylinder":
             row.update(radius=o["radius"], tilt_x=0.0, tilt_y=0.0)

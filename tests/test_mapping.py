@@ -476,7 +476,7 @@ def test_a_pole_detection_given_the_light_class_is_left_out_of_the_light():
 def _seq_map(xy: list[tuple[float, float]], cls: list[int] | None = None, n: int = 5) -> pd.DataFrame:
     rows = [{c: np.nan for c in artifacts.MAP.names} | {
         "element": k + 1, "class": (cls or [labels.POLE] * len(xy))[k], "shape": "cylinder", "x": x, "y": y, "z": 0.0,
-        "radius": 0.1, "height": 3.0, "n_detections": n, "n_views": n, "n_points": 50, "n_rays": 10,
+        "radius": 0.1, "height": 3.0, "n_detections": n, "n_views": n, "n_visible": n, "n_points": 50, "n_rays": 10,
         "facing": "", "detections": [100 * (k + 1) + d for d in range(n)]} for k, (x, y) in enumerate(xy)]
     return artifacts.MAP.conform(pd.DataFrame(rows, columns=artifacts.MAP.names))
 
@@ -551,25 +551,47 @@ def test_the_look_alike_chance_is_the_binomial_tail_of_the_detections(detected, 
     so three detections need at most 9 frames that could see the element, while a fixed 20 % rate
     would keep them in up to 15; and 10 of 50 (20 %) is far beyond chance. More detections than
     frames that could see (occlusion judged wrong) count as seen in every one."""
-    from xdmap.mapping.build import look_alike_chance
+    from xdmap.mapping.lookalike import chance as tail
 
-    assert look_alike_chance(detected, visible, 0.05) == pytest.approx(chance, rel=2e-3)
+    assert tail([detected], [visible], 0.05)[0] == pytest.approx(chance, rel=2e-3)
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(1, 40), st.integers(1, 80), st.floats(0.01, 0.3))
 def test_the_look_alike_chance_falls_with_detections_and_rises_with_frames(k, n, rate):
-    from xdmap.mapping.build import look_alike_chance
+    from xdmap.mapping.lookalike import chance
+
+    def look_alike_chance(k, n, rate):
+        return float(chance([k], [n], rate)[0])
 
     assert look_alike_chance(k + 1, n, rate) <= look_alike_chance(k, n, rate) + 1e-12
     assert look_alike_chance(k, n + 1, rate) >= look_alike_chance(k, n, rate) - 1e-12
 
 
-def test_the_look_alike_test_is_the_rate_by_default_or_the_binomial_tail():
+def test_the_look_alike_test_is_a_rate_or_the_binomial_tail():
     from xdmap.mapping.build import looks_alike
 
-    rate, binomial = MapParams(), MapParams(look_alike_test="binomial")
-    assert looks_alike(3, 15, rate) == "" and looks_alike(3, 16, rate) == "rate < 0.2"
-    assert looks_alike(3, 9, binomial) == "" and looks_alike(3, 10, binomial).startswith(
+    rate, binomial = MapParams(look_alike_test="rate"), MapParams(look_alike_test="binomial", look_alike_alpha=0.01)
+    assert looks_alike(3, 15, rate, 0.05) == "" and looks_alike(3, 16, rate, 0.05) == "rate < 0.2"
+    assert looks_alike(3, 9, binomial, 0.05) == "" and looks_alike(3, 10, binomial, 0.05).startswith(
         "a look-alike would be, at rate 0.05, with chance 0.0115 > 0.01")
-    assert looks_alike(10, 60, rate) and not looks_alike(10, 60, binomial)  # 17 %: rare for a look-alike
+    assert looks_alike(10, 60, rate, 0.05) and not looks_alike(10, 60, binomial, 0.05)  # 17 %: rare for a look-alike
+    assert looks_alike(10, 60, binomial, 0.1)  # at a rate of 10 %, 10 of 60 is not rare
+
+
+def test_the_estimated_test_takes_the_rate_of_the_candidates_or_falls_back_with_a_warning(caplog):
+    from xdmap.mapping.build import look_alike_rate
+
+    rng = np.random.default_rng(1)
+    n = rng.integers(10, 60, 90)
+    k = rng.binomial(n, np.r_[np.full(30, 0.12), rng.uniform(0.5, 1.0, 60)])
+    rates = list(zip(k.tolist(), n.tolist()))
+    assert look_alike_rate(rates, MapParams(look_alike_test="binomial"), "s") == 0.05
+    assert MapParams().look_alike_test == "estimated"
+    with caplog.at_level(logging.INFO):
+        got = look_alike_rate(rates, MapParams(look_alike_test="estimated"), "s")
+    assert got == pytest.approx(0.12, abs=0.025) and "s: look-alike rate" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert look_alike_rate(rates[:4], MapParams(look_alike_test="estimated"), "s") == 0.05
+    assert "s: no look-alike rate estimated (estimate_rate: 4 candidates" in caplog.text

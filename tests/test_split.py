@@ -111,8 +111,8 @@ def _map(xy, cls):
     for k, ((x, y), c) in enumerate(zip(xy, cls)):
         row = {col: np.nan for col in artifacts.MAP.names}
         row.update(element=k, **{"class": c}, shape="cylinder", x=x, y=y, z=0.0, radius=0.1, height=4.0, tilt_x=0.0,
-                   tilt_y=0.0, facing="", detections=[], **{n: 0 for n in ("n_detections", "n_views", "n_points",
-                                                                             "n_rays")})
+                   tilt_y=0.0, facing="", detections=[], **{n: 0 for n in ("n_detections", "n_views", "n_visible",
+                                                                             "n_points", "n_rays")})
         rows.append(row)
     return artifacts.MAP.conform(pd.DataFrame(rows, columns=artifacts.MAP.names))
 

@@ -37,8 +37,8 @@ pytestmark = pytest.mark.integration
 
 PER_SEQUENCE = ("simulate_drive", "check_drive", "detect", "estimate_poses", "pose_quality", "split", "map_quality",
                 "reproject")
-GLOBAL = ("effective_config", "pose_table", "split_check", "map_table", "table1", "reprojection_table", "label_table",
-          "all", "model_tables", "prediction_figures", "label_breakdown_table")
+GLOBAL = ("effective_config", "pose_table", "split_check", "map_table", "look_alike_roc", "table1", "reprojection_table",
+          "label_table", "all", "model_tables", "prediction_figures", "label_breakdown_table")
 
 
 def expected_jobs(config: dict, sequences: int | None = None, cities: int | None = None,
@@ -94,12 +94,13 @@ def test_outputs_are_exactly_the_expected_ones(run):
             f"{i}-of-{chunks}.parquet" for i in range(1, chunks + 1))
     assert sorted(p.name for p in (run / "results" / "tables").iterdir()) == sorted(
         [f"{name}.{ext}" for name in ("pose_quality", "split", "map_quality", "reprojection", "label_quality",
-                                      "label_by_distance", "label_losses", "label_loss_objects")
+                                      "label_by_distance", "label_losses", "label_loss_objects", "look_alike_roc",
+                                      "look_alike_roc_curves")
          for ext in ("csv", "md")]
         + ["table1.csv", "table1.md", "table1.tex"] + [Path(p).name for p in targets.model_table_outputs()])
     assert sorted(p.name for p in (run / "results" / "figures").iterdir()) == [
-        "city_tiny.png", "instance_size_vs_distance.png", "label_breakdown.png", "label_overlays.png", "predictions.png",
-        "predictions_bev.png", "reprojection_ci_a.png", "reprojection_ci_b.png", "split.png"]
+        "city_tiny.png", "instance_size_vs_distance.png", "label_breakdown.png", "label_overlays.png",
+        "look_alike_roc.png", "predictions.png", "predictions_bev.png", "reprojection_ci_a.png", "reprojection_ci_b.png", "split.png"]
     for task, variant, k in targets.training_runs(CI):  # the model folders hold these and no resume state
         folder = run / "results" / "models" / task / variant / f"seed{k}"
         assert sorted(p.name for p in folder.iterdir()) == ["loss.csv", "loss.png", "model.pt", "normalisation.yaml",
@@ -253,6 +254,14 @@ def test_map_elements_table1_and_reprojection(run):
         assert (local.loc[local["class"] == labels.TRAFFIC_SIGN, "facing_deg"] < 10).all()
     rejected = artifacts.CITY_REJECTED.load(run / "results" / "maps" / "tiny" / "map_rejected.parquet", city="tiny")
     assert rejected["reason"].str.len().min() > 0 and set(rejected["sequence"]) <= {"ci_a", "ci_b"}
+    # the look-alike ROC judges what the maps judged: at the configured threshold its test keeps
+    # exactly the maps' own elements, and rejects the candidates the maps rejected as look-alikes
+    roc = pd.read_csv(run / "results" / "tables" / "look_alike_roc.csv").set_index("test")
+    configured = roc.loc[CI["mapping"]["look_alike_test"]]
+    assert configured["kept_real"] + configured["kept_negatives"] == (city["n_detections"] > 0).sum()
+    tested = (rejected["n_visible"] >= 0).sum()
+    assert configured["real"] + configured["negatives"] == (city["n_detections"] > 0).sum() + tested
+    assert (city["n_visible"] > 0).all()
     back = artifacts.MAP_ERRORS.load(run / "results" / "ci_b" / "map_quality_errors.parquet")
     assert 128 in back.loc[back["frame"] == "local", "truth_instance"].tolist()
     quality = pd.read_csv(run / "results" / "tables" / "map_quality.csv")

@@ -61,6 +61,7 @@ SIZES = {
     "sequence_map": ("one", "one"),
     "map_quality": ("frames", "frames"),
     "map_table": ("one", "one"),
+    "look_alike_roc": ("frames", "all_frames"),  # every simulated sequence's detections against the truth
     "table1": ("one", "one"),
     "reproject": ("pixels", "frames_pixels"),
     "reprojection_table": ("one", "one"),
@@ -262,8 +263,8 @@ STAGES = {
     "detection": ("detect",),
     "poses": ("odometry", "estimate_poses", "pose_quality", "pose_table"),
     "split": ("split", "split_check"),
-    "maps": ("fit_map", "fit_city_map", "sequence_map", "map_quality", "map_table", "table1", "reproject",
-             "reprojection_table"),
+    "maps": ("fit_map", "fit_city_map", "sequence_map", "map_quality", "map_table", "look_alike_roc", "table1",
+             "reproject", "reprojection_table"),
     "labels": ("render_labels", "render_labels_part", "join_labels", "label_quality", "label_table", "label_breakdown",
                "label_breakdown_table", "label_figures", "export_labels", "network_inputs"),
     "training": ("train",),

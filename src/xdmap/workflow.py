@@ -118,6 +118,29 @@ def city_map_inputs(config: dict, city: str) -> dict[str, list[str]]:
             "poses": [f"results/{s}/poses.parquet" for s in seqs]}
 
 
+def look_alike_inputs(config: dict) -> dict[str, list[str]]:
+    """The inputs of the look-alike ROC: each simulated sequence's drive and detections, and the
+    maps with their rejected candidates (the cities' under mapping.scope city, each sequence's
+    own otherwise) in the order of :func:`look_alike_map_of`."""
+    seqs = simulated_sequences(config)
+    if config["mapping"]["scope"] == "city":
+        folders = [f"results/maps/{c}" for c in sorted({config["sequences"][s]["city"] for s in seqs})]
+    else:
+        folders = [f"results/{s}" for s in seqs]
+    return {"drives": [f"results/drives/{s}" for s in seqs], "detections": [f"results/{s}/detections.parquet" for s in seqs],
+            "maps": [f"{f}/map.parquet" for f in folders], "rejected": [f"{f}/map_rejected.parquet" for f in folders]}
+
+
+def look_alike_map_of(config: dict) -> list[tuple[str, int]]:
+    """Per simulated sequence, (the city or sequence its map is saved as, its position among
+    :func:`look_alike_inputs`' maps)."""
+    seqs = simulated_sequences(config)
+    if config["mapping"]["scope"] == "city":
+        cities = sorted({config["sequences"][s]["city"] for s in seqs})
+        return [(config["sequences"][s]["city"], cities.index(config["sequences"][s]["city"])) for s in seqs]
+    return [(s, k) for k, s in enumerate(seqs)]
+
+
 def test_areas(config: dict, city: str) -> list[dict]:
     """The test areas of one city (the split of a sequence depends on nothing else)."""
     return [a for a in config["split"]["test_areas"] if a["city"] == city]
@@ -142,6 +165,7 @@ def final_targets(config: dict) -> list[str]:
         targets += [f"results/{seq}/{name}" for seq in seqs for name in ("map.parquet", "map.ply")]
     targets += [f"results/figures/reprojection_{seq}.png" for seq in simulated]
     targets += ["results/tables/map_quality.csv"] if scored else []
+    targets += ["results/tables/look_alike_roc.csv", "results/figures/look_alike_roc.png"] if simulated else []
     targets += ["results/tables/table1.csv"]
     targets += ["results/tables/reprojection.csv", "results/tables/label_quality.csv"] if simulated else []
     if config["evaluation"]["breakdown_variants"] and simulated:

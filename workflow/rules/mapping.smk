@@ -123,6 +123,37 @@ rule map_table:
         "../scripts/map_table.py"
 
 
+rule look_alike_roc:
+    input:
+        unpack(lambda wildcards: targets.look_alike_inputs(config)),
+    output:
+        csv="results/tables/look_alike_roc.csv",
+        md="results/tables/look_alike_roc.md",
+        curves="results/tables/look_alike_roc_curves.csv",
+        curves_md="results/tables/look_alike_roc_curves.md",
+        png=report(
+            "results/figures/look_alike_roc.png",
+            caption="../report/look_alike_roc.rst",
+            category="Map",
+        ),
+    log:
+        "results/logs/look_alike_roc.log",
+    benchmark:
+        "results/benchmarks/look_alike_roc.tsv"
+    conda:
+        ENV
+    resources:
+        mem_mb=mem_mb_of("look_alike_roc"),
+        runtime=runtime_of("look_alike_roc"),
+    params:
+        sequences=targets.simulated_sequences(config),
+        map_of=targets.look_alike_map_of(config),
+        scope=config["mapping"]["scope"],
+        mapping=config["mapping"],
+    script:
+        "../scripts/look_alike_roc.py"
+
+
 rule table1:
     input:
         poses=expand("results/{seq}/poses.parquet", seq=config["sequences"]),

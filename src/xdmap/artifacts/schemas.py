@@ -91,22 +91,25 @@ MAP = TableArtifact("map", _columns({
     "element": I64, "class": pa.uint8(), "shape": STR,
     "x": F64, "y": F64, "z": F64, "radius": F64, "height": F64, "width": F64, "yaw": F64,
     "tilt_x": F64, "tilt_y": F64,
-    "n_detections": I64, "n_views": I64, "n_points": I64, "n_rays": I64, "rms_points_m": F64, "rms_rays_px": F64,
-    "sigma_x": F64, "sigma_y": F64, "sigma_z": F64, "sigma_radius": F64, "sigma_height": F64, "sigma_width": F64,
+    "n_detections": I64, "n_views": I64, "n_visible": I64, "n_points": I64, "n_rays": I64, "rms_points_m": F64,
+    "rms_rays_px": F64, "sigma_x": F64, "sigma_y": F64, "sigma_z": F64, "sigma_radius": F64, "sigma_height": F64, "sigma_width": F64,
     "sigma_yaw": F64, **{f"cost_{shape}": F64 for shape in PLATE_SHAPES},
     "facing": STR, "detections": pa.list_(I64)}),
     doc="""one row per element (world frame, m, rad; NaN where a shape has no such parameter):
 cylinders (poles, traffic lights): x, y, z = axis foot, radius, height (foot to top), tilt_x/y
 (m per m); plates (signs): x, y, z = centre, yaw = facing normal, width, height. Statistics:
-detections, distinct frames (views), points and outline rays used; RMS of the point residuals
+detections, distinct frames (views), frames whose camera could see it unoccluded (visible: the
+n of the look-alike test, xdmap.mapping.lookalike), points and outline rays used; RMS of the point residuals
 (m) and of the ray residuals (px); 1-sigma of the parameters; cost_<shape>: the robust cost of
 each plate shape (the least wins); facing: what decided a sign's facing (post, post_points,
 cameras; "" for cylinders); detections: the ids of its detections.""", values=_map_values)
 
 REJECTED = TableArtifact("map_rejected", _columns({
-    "candidate": I64, "class": pa.uint8(), "n_detections": I64, "n_views": I64, "n_points": I64,
-    "x": F64, "y": F64, "z": F64, "reason": STR}),
-    doc="candidates left out of the map, with the median of their points and the reason")
+    "candidate": I64, "class": pa.uint8(), "n_detections": I64, "n_views": I64, "n_visible": I64, "n_points": I64,
+    "x": F64, "y": F64, "z": F64, "reason": STR, "detections": pa.list_(I64)}),
+    doc="""candidates left out of the map, with the median of their points, the reason and their
+detections; n_visible: the frames that could see it, for a candidate rejected by the look-alike
+test (-1: rejected before it)""")
 
 CITY_MAP = TableArtifact("city_map", MAP.columns + (("sequence", STR), ("object", I64)), keys=("city",),
                          doc="""the map of a city (mapping.scope: city, xdmap.mapping.city): every element of

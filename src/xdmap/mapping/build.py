@@ -25,6 +25,7 @@ from xdmap import artifacts, labels, parallel
 from xdmap.drive import RawDrive
 from xdmap.geometry import se3
 from xdmap.mapping.associate import CYLINDER_CLASSES, AssociationParams, associate
+from xdmap.mapping import lookalike
 from xdmap.mapping.facing import FacingParams, orient_signs
 from xdmap.mapping.fit import MIN_CYLINDER_HEIGHT_M, Evidence, Fit, FitParams, baseline_deg, fit_cylinder
 from xdmap.mapping.observations import GateParams, Observation, observations
@@ -51,9 +52,10 @@ class MapParams:
     max_ray_sigma_m: float = 0.03
     min_views: int = 2
     min_detection_rate: float = 0.2
-    look_alike_test: str = "rate"
+    look_alike_test: str = "estimated"
     look_alike_rate: float = 0.05
-    look_alike_alpha: float = 0.01
+    look_alike_alpha: float = 0.001
+    look_alike_min_visible: int = 10
     visibility: VisibilityParams = VisibilityParams()
     facing: FacingParams = FacingParams()
     allow_empty: bool = False
@@ -66,7 +68,8 @@ class MapParams:
         return MapParams(part(GateParams, "gate"), part(AssociationParams, "association"), part(FitParams, "fit"),
                          section["min_points"], section["min_ray_baseline_deg"], section["max_ray_sigma_m"],
                          section["min_views"], section["min_detection_rate"], section["look_alike_test"],
-                         section["look_alike_rate"], section["look_alike_alpha"], part(VisibilityParams, "visibility"),
+                         section["look_alike_rate"], section["look_alike_alpha"], section["look_alike_min_visible"],
+                         part(VisibilityParams, "visibility"),
                          part(FacingParams, "facing"), section["allow_empty"])
 
 
@@ -97,11 +100,11 @@ def off_height_members(obs: list[Observation]) -> np.ndarray:
     return np.array([len(o.points) > 0 and not lo <= float(np.median(o.points[:, 2])) <= hi for o in obs])
 
 
-def _row(element: int, label: int, fit: Fit, obs: list[Observation], ev: Evidence, costs: dict) -> dict:
+def _row(element: int, label: int, fit: Fit, obs: list[Observation], ev: Evidence, costs: dict, visible: int) -> dict:
     p, s = fit.params, fit.sigma
     row = {c: np.nan for c in artifacts.MAP.names}
     row.update(element=element, **{"class": label}, shape=fit.shape, x=p["x"], y=p["y"], z=p["z"],
-               n_detections=len(obs), n_views=len({o.frame for o in obs}), n_points=len(ev.points),
+               n_detections=len(obs), n_views=len({o.frame for o in obs}), n_visible=visible, n_points=len(ev.points),
                n_rays=len(ev.rays), rms_points_m=fit.rms_points_m, rms_rays_px=fit.rms_rays_px,
                sigma_x=s["x"], sigma_y=s["y"], sigma_z=s["z"], facing="")
     if fit.shape == "cylinder":
@@ -168,30 +171,34 @@ def element_size(fit: Fit) -> float:
     return fit.params["radius"] if fit.shape == "cylinder" else fit.params["width"] / 2
 
 
-def look_alike_chance(detected: int, visible: int, rate: float) -> float:
-    """The chance that a look-alike, detected in each frame that could see it with probability
-    ``rate`` (the detector's false-positive rate on look-alikes), is detected in at least
-    ``detected`` of ``visible`` frames: the one-sided binomial tail P(X >= detected). An element is
-    kept when this is at most mapping.look_alike_alpha: with few frames that takes a high share of
-    detections, with many a lower one."""
-    from scipy.stats import binom
-
-    visible = max(int(visible), int(detected))  # detected frames could see it, whatever occlusion said
-    return float(binom.sf(int(detected) - 1, visible, rate)) if detected > 0 else 1.0
-
-
-def looks_alike(detected: int, visible: int, params: MapParams) -> str:
+def looks_alike(detected: int, visible: int, params: MapParams, rate: float) -> str:
     """Why an element detected in ``detected`` of the ``visible`` frames that could see it is taken
     for a look-alike, or "": mapping.look_alike_test ``rate``, a detection rate below
-    min_detection_rate; ``binomial``, a look-alike would reach as many detections with a chance
-    above look_alike_alpha (:func:`look_alike_chance`)."""
-    if params.look_alike_test == "binomial":
-        chance = look_alike_chance(detected, visible, params.look_alike_rate)
+    min_detection_rate; ``binomial`` and ``estimated``, a look-alike, detected with ``rate`` per
+    frame (look_alike_rate, or the rate estimated from the sequence's candidates), would reach as
+    many detections with a chance above look_alike_alpha (:func:`xdmap.mapping.lookalike.chance`)."""
+    if params.look_alike_test in ("binomial", "estimated"):
+        chance = float(lookalike.chance([detected], [visible], rate)[0])
         if chance > params.look_alike_alpha:
-            return (f"a look-alike would be, at rate {params.look_alike_rate:g}, with chance {chance:.3g} > "
-                    f"{params.look_alike_alpha:g}")
+            return f"a look-alike would be, at rate {rate:.3g}, with chance {chance:.3g} > {params.look_alike_alpha:g}"
         return ""
     return f"rate < {params.min_detection_rate}" if detected < params.min_detection_rate * visible else ""
+
+
+def look_alike_rate(rates: list[tuple[int, int]], params: MapParams, sequence: str) -> float:
+    """The per-frame rate of the look-alike test: look_alike_rate, or for ``estimated`` the rate
+    estimated from the candidates' (detected, visible) counts (:func:`xdmap.mapping.lookalike.estimate_rate`),
+    look_alike_rate where too few candidates are seen in look_alike_min_visible frames (logged)."""
+    if params.look_alike_test != "estimated":
+        return params.look_alike_rate
+    try:
+        est = lookalike.estimate_rate([k for k, _ in rates], [n for _, n in rates], params.look_alike_min_visible)
+    except ValueError as err:
+        log.warning("%s: no look-alike rate estimated (%s): the test uses mapping.look_alike_rate %g", sequence, err,
+                    params.look_alike_rate)
+        return params.look_alike_rate
+    log.info("%s: %s", sequence, est.describe())
+    return est.rate
 
 
 def detection_rates(fits: list[Fit], members: list[list[Observation]], visibility: Visibility) -> list[tuple[int, int]]:
@@ -251,15 +258,16 @@ def build_map(drive: RawDrive, detections: pd.DataFrame, track: PoseTrack,
     log.info("%s: %d traffic-light detections left out of their light: their points lie outside the height band "
              "its other detections agree on (a detection of its pole given the light's class)", seq, off_height)
     rates = detection_rates([f[3] for f in fitted], [f[1] for f in fitted], Visibility(drive, track, params.visibility))
+    rate = look_alike_rate(rates, params, seq)
     rows, cameras = [], {}
     for (candidate, members, ev, fit, costs), (detected, visible) in zip(fitted, rates):
-        why = looks_alike(detected, visible, params)
+        why = looks_alike(detected, visible, params, rate)
         if why:
             rejected.append(_reject(candidate, members, f"detected in {detected} of {visible} frames that could see it "
-                                                        f"({why})"))
+                                                        f"({why})", visible))
             continue
         element = len(rows) + 1
-        rows.append(_row(element, members[0].label, fit, members, ev, costs))
+        rows.append(_row(element, members[0].label, fit, members, ev, costs, visible))
         cameras[element] = np.mean([o.origin[:2] for o in members], axis=0)
     table = orient_signs(_table(rows), cameras, drive, track, params.facing)
     counts = {labels.class_name(c): int((table["class"] == c).sum()) for c in labels.OBJECT_CLASSES}
@@ -310,12 +318,12 @@ def _fit_element(members: list[Observation], ev: Evidence, params: MapParams) ->
     return fit, costs, ""
 
 
-def _reject(candidate: int, members: list[Observation], reason: str) -> dict:
+def _reject(candidate: int, members: list[Observation], reason: str, visible: int = -1) -> dict:
     pts = np.concatenate([o.points for o in members])
     centre = np.median(pts, axis=0) if len(pts) else np.full(3, np.nan)
     return {"candidate": candidate, "class": members[0].label, "n_detections": len(members),
-            "n_views": len({o.frame for o in members}), "n_points": len(pts),
-            "x": centre[0], "y": centre[1], "z": centre[2], "reason": reason}
+            "n_views": len({o.frame for o in members}), "n_visible": visible, "n_points": len(pts),
+            "x": centre[0], "y": centre[1], "z": centre[2], "reason": reason, "detections": [o.detection for o in members]}
 
 
 def _table(rows: list[dict]) -> pd.DataFrame:
