@@ -41,9 +41,13 @@ split:
   buffer_m: 100
   eval_every: 2
 
-# Training recipe (every other key: the schema's defaults, sized for 2 CPU cores). A default
-# frame holds a median of 34 thing instances, so the panoptic model needs more queries than
-# the schema's 16 (measured on seq3's held-out training frames: README, Models).
+# Training recipe (every other key: the schema's defaults, sized for 2 CPU cores). Panoptic:
+# crops of 256 columns, mask cells one column wide (column_scale 4), predicted tile by tile at
+# the crop width, 1,200 steps: about the CPU time of 300 whole-frame steps at 64 queries, which
+# formed no mask (PQ_th 0); measured on seq3's held-out training frames (README, Models).
 training:
   panoptic2d:
-    model: {num_queries: 64}
+    crop_columns: 256
+    steps: 1200
+    warmup_steps: 120
+    model: {num_queries: 16, column_scale: 4, tile_columns: 256}

@@ -207,6 +207,33 @@ def test_predict_restores_the_training_mode(tiny_model):
     assert tiny_model.training and semantic.shape == instance.shape == (1, 16, 64)
 
 
+def test_tiled_prediction_is_each_tile_predicted_alone_with_ids_following_on():
+    torch.manual_seed(3)
+    model = range2d.build_model(Mask2FormerParams(num_queries=8), "panoptic")
+    x = torch.randn(2, 5, 16, 96)
+    whole = range2d.predict(model, x, "panoptic", 0.0, 0.0)
+    for tile in (0, 96, 200):  # 0 and tiles at least as wide as the frame: the whole frame
+        got = range2d.predict(model, x, "panoptic", 0.0, 0.0, tile_columns=tile)
+        np.testing.assert_array_equal(got[0], whole[0])
+        np.testing.assert_array_equal(got[1], whole[1])
+    sem, ins = range2d.predict(model, x, "panoptic", 0.0, 0.0, tile_columns=40)
+    done = np.zeros(96, bool)  # tiles of columns 0-39, 40-79, then 80-95 and 0-23 (wrapped; only 80-95 new)
+    for cols in (np.arange(0, 40), np.arange(40, 80), np.r_[80:96, 0:24]):
+        s_t, i_t = range2d.predict(model, x[..., torch.from_numpy(cols)], "panoptic", 0.0, 0.0)
+        new = ~done[cols]
+        before = ins[..., done].max(axis=-1).max(axis=-1) if done.any() else np.zeros(2, np.int32)
+        np.testing.assert_array_equal(sem[..., cols[new]], s_t[..., new])
+        for b in range(2):
+            np.testing.assert_array_equal(ins[b][:, cols[new]], np.where(i_t[b][:, new] > 0, i_t[b][:, new] + before[b], 0))
+        done[cols] = True
+    assert all(len(set(np.unique(ins[b][:, c])) - {0}) > 0 for b in range(2) for c in (slice(0, 40), slice(40, 80)))
+    for b in range(2):  # ids are unique across tiles: no id in two tiles
+        first, second = set(np.unique(ins[b][:, :40])) - {0}, set(np.unique(ins[b][:, 40:80])) - {0}
+        assert not first & second
+    with pytest.raises(ValueError, match="tile_columns: expected an integer >= 0"):
+        Mask2FormerParams(tile_columns=-1)
+
+
 # ------------------------------------------------------------------------------------ overfitting
 
 def synthetic_frame(h: int = 32, w: int = 256):

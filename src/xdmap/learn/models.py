@@ -78,6 +78,7 @@ class RangeModel:
     norm: Normalisation
     weights: "LossWeights"
     device: str = "cpu"
+    tile_columns: int = 0  # inference tile by tile at this width (range2d.predict); 0: whole frames
 
     @property
     def kind(self) -> str:
@@ -90,7 +91,7 @@ class RangeModel:
 
         params = range2d.Mask2FormerParams.from_config(section)
         return RangeModel(task, range2d.build_model(params, task.removesuffix("2d")).to(device), norm,
-                          range2d.loss_weights(params), device)
+                          range2d.loss_weights(params), device, params.tile_columns)
 
     def param_groups(self, lr: float, backbone_multiplier: float, weight_decay: float) -> list[dict]:
         from xdmap.learn import range2d
@@ -129,7 +130,7 @@ class RangeModel:
         inference = inference or InferenceParams()
         x = torch.from_numpy(self.norm.apply(channels, valid)[None]).to(self.device)
         sem, inst = range2d.predict(self.net, x, self.kind, inference.score_threshold, inference.overlap_threshold,
-                                    None if diagnostics is None else diagnostics.add_queries)
+                                    None if diagnostics is None else diagnostics.add_queries, self.tile_columns)
         if diagnostics is not None:
             diagnostics.add_pixels(sem[0][valid])
         return sem[0], inst[0]

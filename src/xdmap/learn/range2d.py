@@ -112,6 +112,7 @@ class Mask2FormerParams:
     oversample_ratio: float = 3.0
     importance_sample_ratio: float = 0.75
     column_scale: int = 1
+    tile_columns: int = 0
     pretrained: str | None = None
 
     def __post_init__(self):
@@ -171,6 +172,7 @@ def _check(p: Mask2FormerParams) -> None:
     for name in ("mask_feature_size", "encoder_layers", "encoder_feedforward_dim", "decoder_layers",
                  "num_attention_heads", "dim_feedforward", "num_queries", "column_scale"):
         need(getattr(p, name) >= 1, name, "an integer >= 1")
+    need(p.tile_columns >= 0, "tile_columns", "an integer >= 0 (0: whole frames)")
     need(p.train_num_points >= 0, "train_num_points", "an integer >= 0 (0: every labelled pixel)")
     for name in ("class_weight", "mask_weight", "dice_weight", "pixel_ce_weight"):
         need(getattr(p, name) >= 0.0, name, "a weight >= 0")
@@ -419,16 +421,37 @@ def param_groups(model: "Mask2FormerForUniversalSegmentation", lr: float, backbo
 
 def predict(model: "Mask2FormerForUniversalSegmentation", pixel_values: "torch.Tensor", task: str,
             score_threshold: float = 0.5, overlap_threshold: float = 0.8,
-            queries: Callable[[np.ndarray, np.ndarray], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+            queries: Callable[[np.ndarray, np.ndarray], None] | None = None,
+            tile_columns: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Semantic [B,H,W] uint8 class and instance [B,H,W] int32 id (1..n per image for things, 0
     for background and unassigned pixels; all 0 for task "semantic") of pixel_values
     [B,C,H,W] float32, at full resolution, in eval mode without gradients (the model's mode is
     restored afterwards). See :func:`semantic_inference` and :func:`panoptic_inference`.
-    ``queries``, if given, receives each image's class probabilities [Q,C+1] and the largest mask
-    probability of each query [Q] (float64), for diagnostics."""
+    ``queries``, if given, receives each image's (each tile's) class probabilities [Q,C+1] and
+    the largest mask probability of each query [Q] (float64), for diagnostics.
+    ``tile_columns`` > 0 (less than W): the columns are cut into tiles of that width from column
+    0 (the last one wrapping at the seam), each predicted alone and written back where no
+    earlier tile wrote; a tile's instance ids follow the ids of the tiles before it (unique per
+    image, with a gap where a tile's segment lies only in columns an earlier tile wrote), so an
+    object across a tile border is two segments."""
     import torch
 
     _check_task(task)
+    width = int(pixel_values.shape[-1])
+    if 0 < tile_columns < width:
+        semantic = np.zeros((pixel_values.shape[0], pixel_values.shape[-2], width), np.uint8)
+        instance = np.zeros(semantic.shape, np.int32)
+        written = np.zeros(width, bool)
+        for start in range(0, width, tile_columns):
+            cols = (start + np.arange(tile_columns)) % width
+            new = ~written[cols]
+            sem, ins = predict(model, pixel_values[..., torch.from_numpy(cols)], task, score_threshold,
+                               overlap_threshold, queries)
+            offset = instance.max(axis=(1, 2), keepdims=True)
+            semantic[..., cols[new]] = sem[..., new]
+            instance[..., cols[new]] = np.where(ins[..., new] > 0, ins[..., new] + offset, 0)
+            written[cols] = True
+        return semantic, instance
     was_training = model.training
     model.eval()
     try:

@@ -632,6 +632,7 @@ $defs:
       importance_sample_ratio: {type: number, minimum: 0, maximum: 1, default: 0.75, description: "Share of mask_points taken by uncertainty, the rest uniform (Mask2Former's 0.75)."}
       balanced_mask_bce: {type: boolean, default: false, description: "A mask's BCE (loss and matching cost) as the mean of its mean over the mask's pixels and over the other labelled pixels, so that thin objects are not outweighed by their negatives (false: the mean over every labelled pixel, Mask2Former's)."}
       column_scale: {type: integer, minimum: 1, maximum: 8, default: 1, description: "Each input column repeated this many times before the network, the mask logits averaged back per column: a mask cell 4 / column_scale columns wide (a 1-column pole fills its cell at 4; the cost grows about as the factor)."}
+      tile_columns: {type: integer, minimum: 0, default: 0, description: "Inference cuts each frame into tiles of this many columns (the last wrapping at the seam), each predicted alone; 0: whole frames. Mask2Former's sine position embeddings are normalised to the image size, so a model trained on crops (crop_columns) predicts best at the crop width; an object across a tile border becomes two segments."}
       pretrained: {type: [string, "null"], default: null, description: "A local checkpoint folder (save_pretrained output) to start from; null trains from scratch. Nothing is downloaded."}
   cylinder3d:
     type: object
