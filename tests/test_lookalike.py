@@ -57,9 +57,25 @@ def test_too_few_candidates_and_bad_counts_are_errors():
         lookalike.chance([1, 2], [3], 0.1)
 
 
-def test_the_estimate_is_deterministic():
+def test_the_estimate_is_deterministic_and_independent_of_the_candidates_order():
     k, n, _ = _candidates(0.1, seed=5)
     assert lookalike.estimate_rate(k, n) == lookalike.estimate_rate(k.copy(), n.copy())
+    shuffled = np.random.default_rng(9).permutation(len(k))
+    assert lookalike.estimate_rate(k[shuffled], n[shuffled]) == lookalike.estimate_rate(k, n)
+
+
+def test_a_detector_without_look_alikes_gives_no_rate_to_test_at():
+    rng = np.random.default_rng(4)
+    n = rng.integers(10, 80, 300)
+    k = rng.binomial(n, rng.uniform(0.3, 1.0, 300))  # real objects only, some seen in a third of the frames
+    est = lookalike.estimate_rate(k, n)
+    assert est.rate >= 0.2
+    rate, why = lookalike.test_rate(k, n, 0.05, 10, 0.2)
+    assert rate == 0.05 and "no rare component" in why
+    few_rate, few_why = lookalike.test_rate(k[:3], n[:3], 0.05, 10, 0.2)
+    assert few_rate == 0.05 and "candidates seen in >= 10 frames" in few_why
+    with_fakes = lookalike.test_rate(np.r_[k, rng.binomial(30, 0.08, 100)], np.r_[n, np.full(100, 30)], 0.05, 10, 0.2)
+    assert with_fakes[1] == "" and 0.06 <= with_fakes[0] <= 0.12  # real objects down to 0.3 pull it up a little
 
 
 @settings(max_examples=40, deadline=None)
@@ -68,7 +84,7 @@ def test_the_mixture_is_a_distribution_of_rates_in_range(pairs):
     k = np.array([min(a, b) for a, b in pairs])
     n = np.array([b for _, b in pairs])
     est = lookalike.estimate_rate(k, n)
-    assert list(est.rates) == sorted(est.rates) and est.rate == est.rates[0]
+    assert list(est.rates) == sorted(est.rates) and est.rate in est.rates
     assert all(lookalike.RATE_FLOOR <= p <= 1 - lookalike.RATE_FLOOR for p in est.rates)
     assert sum(est.shares) == pytest.approx(1.0, abs=1e-9) and np.isfinite(est.log_likelihood)
 

@@ -187,18 +187,20 @@ def looks_alike(detected: int, visible: int, params: MapParams, rate: float) -> 
 
 def look_alike_rate(rates: list[tuple[int, int]], params: MapParams, sequence: str) -> float:
     """The per-frame rate of the look-alike test: look_alike_rate, or for ``estimated`` the rate
-    estimated from the candidates' (detected, visible) counts (:func:`xdmap.mapping.lookalike.estimate_rate`),
-    look_alike_rate where too few candidates are seen in look_alike_min_visible frames (logged)."""
+    estimated from the candidates' (detected, visible) counts (:func:`xdmap.mapping.lookalike.test_rate`):
+    look_alike_rate, with a warning, where too few candidates are seen in look_alike_min_visible
+    frames or the estimate reaches min_detection_rate."""
     if params.look_alike_test != "estimated":
         return params.look_alike_rate
-    try:
-        est = lookalike.estimate_rate([k for k, _ in rates], [n for _, n in rates], params.look_alike_min_visible)
-    except ValueError as err:
-        log.warning("%s: no look-alike rate estimated (%s): the test uses mapping.look_alike_rate %g", sequence, err,
+    k, n = [a for a, _ in rates], [b for _, b in rates]
+    rate, why = lookalike.test_rate(k, n, params.look_alike_rate, params.look_alike_min_visible,
+                                    params.min_detection_rate)
+    if why:
+        log.warning("%s: no look-alike rate estimated (%s): the test uses mapping.look_alike_rate %g", sequence, why,
                     params.look_alike_rate)
-        return params.look_alike_rate
-    log.info("%s: %s", sequence, est.describe())
-    return est.rate
+    else:
+        log.info("%s: %s", sequence, lookalike.estimate_rate(k, n, params.look_alike_min_visible).describe())
+    return rate
 
 
 def detection_rates(fits: list[Fit], members: list[list[Observation]], visibility: Visibility) -> list[tuple[int, int]]:

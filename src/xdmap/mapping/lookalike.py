@@ -27,13 +27,15 @@ import numpy as np
 import pandas as pd
 
 RATE_FLOOR = 1e-3  # rates are kept inside [RATE_FLOOR, 1 - RATE_FLOOR]: log(0) stays out of the EM
+MIN_SHARE = 0.02  # a component holding less of the candidates is not the look-alikes' (it collapsed)
 
 
 @dataclass(frozen=True)
 class RateEstimate:
-    """The binomial mixture of :func:`estimate_rate`: ``rate`` (the lowest component's, the
-    look-alikes'), each component's rate and share (rising rates), the candidates fitted, the EM
-    iterations and the log-likelihood."""
+    """The binomial mixture of :func:`estimate_rate`: ``rate`` (the lowest rate of a component
+    holding at least MIN_SHARE of the candidates: the look-alikes'), each component's rate and
+    share (rising rates), the candidates fitted, the EM iterations and the log-likelihood of the
+    last E-step without the binomial coefficients (they do not depend on the mixture)."""
 
     rate: float
     rates: tuple[float, ...]
@@ -62,17 +64,21 @@ def estimate_rate(detected, visible, min_visible: int = 10, components: int = 3,
                   tolerance: float = 1e-10) -> RateEstimate:
     """The look-alike rate of a detector from candidates' detections ``detected`` [N] in the frames
     that could see them ``visible`` [N]: a mixture of ``components`` binomials fitted by EM to the
-    candidates with at least ``min_visible`` such frames; the lowest rate is the estimate.
+    candidates with at least ``min_visible`` such frames; the lowest rate of a component holding
+    at least MIN_SHARE of them is the estimate.
 
-    Deterministic: the rates start at evenly spaced quantiles of the candidates' k / n, the shares
-    equal, and the iteration stops when the log-likelihood rises by less than ``tolerance``
-    (relative) or after ``max_iterations``. Too few candidates (fewer than 2 per component) are an
-    error: the caller decides what a map without an estimate does."""
+    Deterministic and independent of the candidates' order (they are sorted by (n, k) first):
+    the rates start at evenly spaced quantiles of the candidates' k / n, the shares equal, and
+    the iteration stops when the log-likelihood rises by less than ``tolerance`` (relative) or
+    after ``max_iterations``. Too few candidates (fewer than 2 per component) are an error: the
+    caller decides what a map without an estimate does (:func:`test_rate`)."""
     k, n = _counts(detected, visible)
     if components < 2:
         raise ValueError(f"estimate_rate: expected at least 2 components (look-alikes and objects), found {components}")
     use = n >= min_visible
-    k, n = k[use].astype(np.float64), n[use].astype(np.float64)
+    k, n = k[use], n[use]
+    order = np.lexsort((k, n))
+    k, n = k[order].astype(np.float64), n[order].astype(np.float64)
     if len(k) < 2 * components:
         raise ValueError(f"estimate_rate: {len(k)} candidates seen in >= {min_visible} frames, expected at least "
                          f"{2 * components} for {components} components")
@@ -95,8 +101,24 @@ def estimate_rate(detected, visible, min_visible: int = 10, components: int = 3,
             break
         previous = ll
     order = np.argsort(p, kind="stable")
-    return RateEstimate(float(p[order[0]]), tuple(float(x) for x in p[order]), tuple(float(x) for x in w[order]),
-                        int(len(k)), iterations, ll)
+    rate = float(p[order][w[order] >= MIN_SHARE][0]) if (w >= MIN_SHARE).any() else float(p[order[0]])
+    return RateEstimate(rate, tuple(float(x) for x in p[order]), tuple(float(x) for x in w[order]), int(len(k)),
+                        iterations, ll)
+
+
+def test_rate(detected, visible, fallback: float, min_visible: int, max_rate: float) -> tuple[float, str]:
+    """(the rate of the look-alike test, "" or why it is ``fallback``): the :func:`estimate_rate`
+    of the candidates, unless too few are seen in ``min_visible`` frames or the estimate is at
+    least ``max_rate`` (a detector whose candidates show no rare component, e.g. no look-alikes:
+    its lowest component is real objects seen less often, which a test at that rate would
+    reject). What the map uses (xdmap.mapping.build) and what the ROC replays."""
+    try:
+        est = estimate_rate(detected, visible, min_visible)
+    except ValueError as err:
+        return fallback, str(err)
+    if est.rate >= max_rate:
+        return fallback, f"{est.describe()}: at least {max_rate:g}, no rare component to take for the look-alikes"
+    return est.rate, ""
 
 
 def chance(detected, visible, rate: float) -> np.ndarray:
@@ -137,24 +159,21 @@ def auc(curve: pd.DataFrame) -> float:
 TESTS = ("rate", "binomial", "estimated")
 
 
-def candidate_scores(candidates: pd.DataFrame, look_alike_rate: float, min_visible: int = 10) -> pd.DataFrame:
+def candidate_scores(candidates: pd.DataFrame, look_alike_rate: float, min_visible: int = 10,
+                     max_rate: float = 0.2) -> pd.DataFrame:
     """The score of each candidate under each test, smaller is surer (``candidates``: sequence,
     detected, visible): rate, 1 - k / n; binomial, :func:`chance` at ``look_alike_rate``;
-    estimated, :func:`chance` at the rate :func:`estimate_rate` gives for the candidate's sequence
-    (``rate_estimated`` beside it; look_alike_rate where too few candidates give none, as the map
-    does). The candidates of a sequence are those its map tested: the map's own elements and
-    the look-alikes it rejected."""
+    estimated, :func:`chance` at the rate :func:`test_rate` gives for the candidate's sequence, as
+    the map does (``rate_estimated`` beside it). The candidates of a sequence are those its map
+    tested: the map's own elements and the look-alikes it rejected."""
     out = candidates.copy()
     k, n = _counts(out["detected"], out["visible"])
     out["rate"] = 1.0 - k / np.maximum(n, 1)
     out["binomial"] = chance(k, n, look_alike_rate)
     out["rate_estimated"] = look_alike_rate
     for seq, rows in out.groupby("sequence", sort=True):
-        try:
-            rate = estimate_rate(rows["detected"], rows["visible"], min_visible).rate
-        except ValueError:
-            continue
-        out.loc[rows.index, "rate_estimated"] = rate
+        out.loc[rows.index, "rate_estimated"] = test_rate(rows["detected"], rows["visible"], look_alike_rate,
+                                                          min_visible, max_rate)[0]
     out["estimated"] = [float(chance([a], [b], r)[0]) for a, b, r in zip(k, n, out["rate_estimated"])]
     return out
 
@@ -162,7 +181,7 @@ def candidate_scores(candidates: pd.DataFrame, look_alike_rate: float, min_visib
 def roc_tables(scored: pd.DataFrame, thresholds: dict[str, float]) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(curves, summary) of each test of :data:`TESTS` on candidates scored by
     :func:`candidate_scores` with a ``real`` column (and optionally ``truth``, what each candidate
-    is: xdmap.mapping.quality.look_alike_candidates): the ROC rows with their ``test``; and per
+    is: xdmap.mapping.lookalike_roc.look_alike_candidates): the ROC rows with their ``test``; and per
     test its AUC, the real candidates and the others (negatives), what it keeps at the
     configured threshold (``thresholds``: a score threshold per test; with ``truth``, the kept
     negatives by kind) and at the threshold of the largest tpr - fpr (Youden's J)."""

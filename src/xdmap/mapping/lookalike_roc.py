@@ -22,12 +22,13 @@ def look_alike_candidates(drive: RawDrive, detections: pd.DataFrame, own: pd.Dat
     """The candidates that a sequence's look-alike test judged (xdmap.mapping.lookalike), with the
     truth: its own map elements (``own``: artifacts.MAP rows this sequence detected) and the
     candidates it rejected as look-alikes (``rejected`` rows with n_visible >= 0). Columns:
-    sequence, class, kept, detected (views), visible, truth and real. truth: ``object`` when most
-    of the candidate's detections see one true instance of its class and no candidate of the
-    sequence has more detections of it; ``duplicate``, such a candidate with fewer (a fragment of
-    an object another candidate holds); ``other class``, most detections on a true instance of
-    another class; ``look-alike``, most on no true instance (a tree, a bollard). real: truth is
-    object, what the test should keep."""
+    sequence, class, kept, detected (views), visible, truth and real. truth: ``object`` when more
+    than half of the candidate's detections see one true instance of its class and no candidate
+    of the sequence has more detections of that instance (ties: more views, then the smaller
+    first detection id; never whether the map kept it); ``duplicate``, such a candidate with
+    fewer (a fragment of an object another candidate holds); ``other class``, more than half on
+    one true instance of another class; ``look-alike``, no true instance holds more than half (a
+    tree, a bollard, a mix). real: truth is object, what the test should keep."""
     instance = pd.Series(detection_instances(drive, detections), index=detections["detection"].to_numpy())
     objects = drive.truth_objects()
     class_of = objects[objects["label"] != labels.BACKGROUND].groupby("instance")["label"].first()
@@ -40,16 +41,18 @@ def look_alike_candidates(drive: RawDrive, detections: pd.DataFrame, own: pd.Dat
                 raise artifacts.ArtifactError("map", "detections", f"detections of {drive.meta.sequence}'s detection "
                                               "table", f"ids {list(c['detections'])[:5]} not all among them")
             seen = seen.astype(np.int64)
-            hits = seen[seen > 0]
-            top = int(np.bincount(hits).argmax()) if len(hits) else 0
+            counts = np.bincount(seen[seen > 0]) if (seen > 0).any() else np.zeros(1, np.int64)
+            top = int(counts.argmax())
+            held = top > 0 and counts[top] > 0.5 * len(seen)
             rows.append({"sequence": drive.meta.sequence, "class": labels.class_name(int(c["class"])), "kept": kept,
                          "detected": int(c["n_views"]), "visible": int(c["n_visible"]),
-                         "n_detections": int(c["n_detections"]), "instance": top if np.mean(seen > 0) >= 0.5 else 0,
-                         "same_class": int(class_of.get(top, -1)) == int(c["class"])})
-    out = pd.DataFrame(rows, columns=["sequence", "class", "kept", "detected", "visible", "n_detections", "instance",
+                         "instance": top if held else 0, "hits": int(counts[top]) if held else 0,
+                         "first": int(min(c["detections"])), "same_class": int(class_of.get(top, -1)) == int(c["class"])})
+    out = pd.DataFrame(rows, columns=["sequence", "class", "kept", "detected", "visible", "instance", "hits", "first",
                                       "same_class"])
     truth = np.where(out["instance"] == 0, "look-alike", np.where(out["same_class"], "object", "other class"))
-    ranked = out.assign(order=np.arange(len(out))).sort_values(["n_detections", "order"], ascending=[False, True])
+    ranked = out.assign(order=np.arange(len(out))).sort_values(["hits", "detected", "first"],
+                                                               ascending=[False, False, True], kind="stable")
     first = ranked[truth[ranked["order"]] == "object"].drop_duplicates("instance")["order"]
     truth = np.where((truth == "object") & ~np.isin(np.arange(len(out)), first), "duplicate", truth)
     out = out.assign(truth=truth, real=truth == "object")
@@ -79,7 +82,7 @@ def roc_job(sequences: list[str], drives: list[str], detections: list[str], maps
             out = artifacts.REJECTED.load(rejected[k], sequence=seq)
         parts.append(look_alike_candidates(drive, artifacts.DETECTIONS.load(det_path, sequence=seq), own, out))
     scored = lookalike.candidate_scores(pd.concat(parts, ignore_index=True), mapping["look_alike_rate"],
-                                        mapping["look_alike_min_visible"])
+                                        mapping["look_alike_min_visible"], mapping["min_detection_rate"])
     curves, summary = lookalike.roc_tables(scored, {"rate": 1.0 - mapping["min_detection_rate"],
                                                     "binomial": mapping["look_alike_alpha"],
                                                     "estimated": mapping["look_alike_alpha"]})
