@@ -475,7 +475,11 @@ def test_a_second_snakemake_on_a_running_directory_is_refused_and_the_first_goes
             time.sleep(0.05)
         second = snakemake(tmp_path, "results/drives/ci_a", timeout=timeout_after(60.0),
                            basis="60 s for a run to start and meet the lock")
-        assert second.returncode != 0 and "Directory cannot be locked" in second.stdout + second.stderr
+        # refused either way, touching none of the first's files: at the lock, or, on a loaded
+        # machine where the first is already writing what the second needs, as incomplete files
+        # (Snakemake checks those before it takes the lock)
+        said = second.stdout + second.stderr
+        assert second.returncode != 0 and ("Directory cannot be locked" in said or "Incomplete files:" in said), said[-2000:]
         assert first.poll() is None  # still running
     finally:
         os.killpg(first.pid, signal.SIGTERM)
