@@ -70,9 +70,9 @@ def test_a_detector_without_look_alikes_gives_no_rate_to_test_at():
     k = rng.binomial(n, rng.uniform(0.3, 1.0, 300))  # real objects only, some seen in a third of the frames
     est = lookalike.estimate_rate(k, n)
     assert est.rate >= 0.2
-    rate, why = lookalike.test_rate(k, n, 0.05, 10, 0.2)
+    rate, why, _ = lookalike.test_rate(k, n, 0.05, 10, 0.2)
     assert rate == 0.05 and "no rare component" in why
-    few_rate, few_why = lookalike.test_rate(k[:3], n[:3], 0.05, 10, 0.2)
+    few_rate, few_why, _ = lookalike.test_rate(k[:3], n[:3], 0.05, 10, 0.2)
     assert few_rate == 0.05 and "candidates seen in >= 10 frames" in few_why
     with_fakes = lookalike.test_rate(np.r_[k, rng.binomial(30, 0.08, 100)], np.r_[n, np.full(100, 30)], 0.05, 10, 0.2)
     assert with_fakes[1] == "" and 0.06 <= with_fakes[0] <= 0.12  # real objects down to 0.3 pull it up a little

@@ -118,15 +118,20 @@ def city_map_inputs(config: dict, city: str) -> dict[str, list[str]]:
             "poses": [f"results/{s}/poses.parquet" for s in seqs]}
 
 
-def look_alike_inputs(config: dict) -> dict[str, list[str]]:
-    """The inputs of the look-alike ROC: each simulated sequence's drive and detections, and the
-    maps with their rejected candidates (the cities' under mapping.scope city, each sequence's
-    own otherwise) in the order of :func:`look_alike_map_of`."""
+def _look_alike_maps(config: dict) -> list[tuple[str, str]]:
+    """(the name a map is saved under, its folder) of every map the simulated sequences' candidates
+    are in: the cities' under mapping.scope city, each sequence's own otherwise."""
     seqs = simulated_sequences(config)
     if config["mapping"]["scope"] == "city":
-        folders = [f"results/maps/{c}" for c in sorted({config["sequences"][s]["city"] for s in seqs})]
-    else:
-        folders = [f"results/{s}" for s in seqs]
+        return [(c, f"results/maps/{c}") for c in sorted({config["sequences"][s]["city"] for s in seqs})]
+    return [(s, f"results/{s}") for s in seqs]
+
+
+def look_alike_inputs(config: dict) -> dict[str, list[str]]:
+    """The inputs of the look-alike ROC: each simulated sequence's drive and detections, and the
+    maps with their rejected candidates (:func:`_look_alike_maps`, in the order of
+    :func:`look_alike_map_of`)."""
+    seqs, folders = simulated_sequences(config), [f for _, f in _look_alike_maps(config)]
     return {"drives": [f"results/drives/{s}" for s in seqs], "detections": [f"results/{s}/detections.parquet" for s in seqs],
             "maps": [f"{f}/map.parquet" for f in folders], "rejected": [f"{f}/map_rejected.parquet" for f in folders]}
 
@@ -134,11 +139,10 @@ def look_alike_inputs(config: dict) -> dict[str, list[str]]:
 def look_alike_map_of(config: dict) -> list[tuple[str, int]]:
     """Per simulated sequence, (the city or sequence its map is saved as, its position among
     :func:`look_alike_inputs`' maps)."""
-    seqs = simulated_sequences(config)
-    if config["mapping"]["scope"] == "city":
-        cities = sorted({config["sequences"][s]["city"] for s in seqs})
-        return [(config["sequences"][s]["city"], cities.index(config["sequences"][s]["city"])) for s in seqs]
-    return [(s, k) for k, s in enumerate(seqs)]
+    names = [name for name, _ in _look_alike_maps(config)]
+    city = config["mapping"]["scope"] == "city"
+    return [(name, names.index(name)) for name in
+            (config["sequences"][s]["city"] if city else s for s in simulated_sequences(config))]
 
 
 def test_areas(config: dict, city: str) -> list[dict]:

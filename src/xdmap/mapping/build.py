@@ -193,13 +193,13 @@ def look_alike_rate(rates: list[tuple[int, int]], params: MapParams, sequence: s
     if params.look_alike_test != "estimated":
         return params.look_alike_rate
     k, n = [a for a, _ in rates], [b for _, b in rates]
-    rate, why = lookalike.test_rate(k, n, params.look_alike_rate, params.look_alike_min_visible,
-                                    params.min_detection_rate)
-    if why:
+    rate, why, est = lookalike.test_rate(k, n, params.look_alike_rate, params.look_alike_min_visible,
+                                         params.min_detection_rate)
+    if why or est is None:
         log.warning("%s: no look-alike rate estimated (%s): the test uses mapping.look_alike_rate %g", sequence, why,
                     params.look_alike_rate)
     else:
-        log.info("%s: %s", sequence, lookalike.estimate_rate(k, n, params.look_alike_min_visible).describe())
+        log.info("%s: %s", sequence, est.describe())
     return rate
 
 

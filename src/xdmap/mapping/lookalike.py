@@ -106,19 +106,20 @@ def estimate_rate(detected, visible, min_visible: int = 10, components: int = 3,
                         iterations, ll)
 
 
-def test_rate(detected, visible, fallback: float, min_visible: int, max_rate: float) -> tuple[float, str]:
-    """(the rate of the look-alike test, "" or why it is ``fallback``): the :func:`estimate_rate`
-    of the candidates, unless too few are seen in ``min_visible`` frames or the estimate is at
-    least ``max_rate`` (a detector whose candidates show no rare component, e.g. no look-alikes:
-    its lowest component is real objects seen less often, which a test at that rate would
-    reject). What the map uses (xdmap.mapping.build) and what the ROC replays."""
+def test_rate(detected, visible, fallback: float, min_visible: int,
+              max_rate: float) -> tuple[float, str, RateEstimate | None]:
+    """(the rate of the look-alike test, "" or why it is ``fallback``, the estimate or None): the
+    :func:`estimate_rate` of the candidates, unless too few are seen in ``min_visible`` frames or
+    the estimate is at least ``max_rate`` (a detector whose candidates show no rare component,
+    e.g. no look-alikes: its lowest component is real objects seen less often, which a test at
+    that rate would reject). What the map uses (xdmap.mapping.build) and what the ROC replays."""
     try:
         est = estimate_rate(detected, visible, min_visible)
     except ValueError as err:
-        return fallback, str(err)
+        return fallback, str(err), None
     if est.rate >= max_rate:
-        return fallback, f"{est.describe()}: at least {max_rate:g}, no rare component to take for the look-alikes"
-    return est.rate, ""
+        return fallback, f"{est.describe()}: at least {max_rate:g}, no rare component to take for the look-alikes", est
+    return est.rate, "", est
 
 
 def chance(detected, visible, rate: float) -> np.ndarray:
@@ -170,11 +171,11 @@ def candidate_scores(candidates: pd.DataFrame, look_alike_rate: float, min_visib
     k, n = _counts(out["detected"], out["visible"])
     out["rate"] = 1.0 - k / np.maximum(n, 1)
     out["binomial"] = chance(k, n, look_alike_rate)
-    out["rate_estimated"] = look_alike_rate
-    for seq, rows in out.groupby("sequence", sort=True):
-        out.loc[rows.index, "rate_estimated"] = test_rate(rows["detected"], rows["visible"], look_alike_rate,
-                                                          min_visible, max_rate)[0]
-    out["estimated"] = [float(chance([a], [b], r)[0]) for a, b, r in zip(k, n, out["rate_estimated"])]
+    out["rate_estimated"], out["estimated"] = look_alike_rate, 1.0
+    for _, rows in out.groupby("sequence", sort=True):
+        rate = test_rate(rows["detected"], rows["visible"], look_alike_rate, min_visible, max_rate)[0]
+        out.loc[rows.index, "rate_estimated"] = rate
+        out.loc[rows.index, "estimated"] = chance(rows["detected"], rows["visible"], rate)
     return out
 
 
