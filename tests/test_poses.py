@@ -227,6 +227,51 @@ def test_point_to_plane_icp_recovers_a_known_motion():
     assert result.fitness == 1.0 and result.inlier_rmse < 0.2 and 1 < result.iterations < 30
 
 
+def test_icp_reports_the_fitness_of_the_correspondences_of_its_last_update():
+    """A converged update (< converged_m, < converged_deg) ends the loop without a new search, so
+    the fitness and RMSE are those of the correspondences before it: within the update's
+    0.5 mm of a search at the result."""
+    from xdmap.poses import icp
+
+    rng = np.random.default_rng(3)
+    ground = np.c_[rng.uniform(-20, 20, (3000, 2)), np.zeros(3000)]
+    wall = np.c_[rng.uniform(-20, 20, 1500), np.full(1500, 8.0), rng.uniform(0, 4, 1500)]
+    side = np.c_[np.full(1500, -6.0), rng.uniform(-20, 20, 1500), rng.uniform(0, 4, 1500)]
+    points = np.vstack([ground, wall, side])
+    normals = np.repeat([[0, 0, 1.0], [0, 1.0, 0], [1.0, 0, 0]], [3000, 1500, 1500], axis=0)
+    target = icp.Target.of(points, normals)
+    truth = se3.from_xyz_yaw(np.array([[0.3, 0.2, 0.0]]), np.array([0.02]))[0]
+    source = se3.apply(se3.inverse(truth), points[rng.permutation(len(points))[:3000]]) + rng.normal(0, 0.01, (3000, 3))
+    result = icp.point_to_plane(source, target, np.eye(4), 1.0, 0.2, 30)
+    _, _, fitness, rmse = icp._score(target, se3.apply(result.T, source), 1.0)
+    assert 1 < result.iterations < 30
+    assert abs(result.fitness - fitness) < 1e-3 and abs(result.inlier_rmse - rmse) < 5e-4
+
+
+def test_a_normal_is_refitted_only_while_scans_touch_its_voxel():
+    """Normals are due every refit_scans scans, but one whose voxel the newest scan does not touch
+    keeps its value (its mean has not moved) until a scan touches it again."""
+    from xdmap.poses.lidar_odometry import LocalMap
+
+    rng = np.random.default_rng(4)
+    def patch(x0):  # a 2 x 2 m patch of ground, 1 cm noise
+        return np.c_[rng.uniform(x0, x0 + 2, (800, 2)), rng.normal(0, 0.01, 800)]
+    local = LocalMap(0.25, 10, 1.2, refit_scans=2)
+    local.add(patch(0.0))
+    first = local.target()
+    keys_a = local.normal_keys[first.points[:, 0] < 5]
+    for k in range(3):  # three scans of another patch: a's normals fall due, but no scan touches a
+        local.add(patch(10.0))
+        t = local.target()
+        assert np.array_equal(t.normals[np.isin(local.normal_keys, keys_a)], first.normals[first.points[:, 0] < 5]), k
+    a = np.isin(local.normal_keys, keys_a)
+    assert (local.normal_due[a] <= local.added).all()  # due, and kept
+    local.add(patch(0.0))  # a touched again: its due normals are refitted
+    local.target()
+    a = np.isin(local.normal_keys, keys_a)
+    assert (local.normal_due[a] > local.added).all()
+
+
 def _ci_target_and_source(drive):
     """The map of scan 5 (normals fitted in it) and scan 6's voxel means, as the odometry builds them."""
     from xdmap.poses.lidar_odometry import LocalMap, downsample

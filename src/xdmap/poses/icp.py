@@ -15,7 +15,9 @@ The update rotates about the centroid of the moved source points (the sensor's s
 not the target frame's origin: km from that origin the rotation and translation columns of
 the system would be nearly parallel, and the solve loses digits in proportion to the distance.
 It stops when an update moves less than ``converged_m`` and turns less than ``converged_deg``,
-or after ``max_iterations``. A source that depends on the estimate (a scan deskewed with the
+or after ``max_iterations``; the fitness and RMSE it reports are those of the correspondences
+that gave the last update (after a converged update they would barely change, and finding them
+again would cost a quarter of a registration). A source that depends on the estimate (a scan deskewed with the
 motion it implies) is given as ``resample`` and drawn again after each update, so that
 deskewing and registration converge in one loop.
 """
@@ -90,8 +92,8 @@ def _update(target: Target, points: np.ndarray, index: np.ndarray, valid: np.nda
 
 
 def point_to_plane(source: np.ndarray, target: Target, init: np.ndarray, max_correspondence_m: float,
-                   robust_kernel_m: float, max_iterations: int, converged_m: float = 1e-4,
-                   converged_deg: float = 1e-3,
+                   robust_kernel_m: float, max_iterations: int, converged_m: float = 5e-4,
+                   converged_deg: float = 5e-3,
                    resample: Callable[[np.ndarray], np.ndarray] | None = None) -> Result:
     """Register source points [N,3] (m) onto the target, starting from init [4,4]. resample:
     None, or a function of the estimate T [4,4] giving the source points [N,3] for it (the same
@@ -108,12 +110,12 @@ def point_to_plane(source: np.ndarray, target: Target, init: np.ndarray, max_cor
         center = se3.apply(T, centroid)
         update = _update(target, points, index, valid, robust_kernel_m, center)
         T = se3.orthonormalised(update @ T)
+        moved = np.linalg.norm(se3.apply(update, center) - center)  # the update's translation at the centroid
+        turned = np.degrees(Rotation.from_matrix(update[:3, :3]).magnitude())
+        if moved < converged_m and turned < converged_deg:
+            break  # fitness and RMSE stay those of the correspondences that gave this last, negligible update
         if resample is not None:
             source = np.ascontiguousarray(resample(T), dtype=np.float64)
         points = se3.apply(T, source)
         index, valid, fitness, rmse = _score(target, points, max_correspondence_m)
-        moved = np.linalg.norm(se3.apply(update, center) - center)  # the update's translation at the centroid
-        turned = np.degrees(Rotation.from_matrix(update[:3, :3]).magnitude())
-        if moved < converged_m and turned < converged_deg:
-            break
     return Result(T, fitness, rmse, iterations)
