@@ -42,12 +42,21 @@ def test_readme_opens_with_the_two_commands_and_docs_hold_the_current_config_ref
         assert f"]({linked})" in text and (REPO / linked).is_file(), linked
 
 
-def test_readme_counts_the_reliability_battery():
+def test_readme_counts_the_reliability_battery(request):
+    """The README's count equals the collected battery cases. A session that collected the whole
+    suite counts its own items (conftest marks them); one that ran a part collects again in a
+    subprocess (14 CPU-s: every test module imported)."""
     import subprocess
     import sys
 
-    result = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "battery",
-                             "-p", "no:cacheprovider"], cwd=REPO, capture_output=True, text=True, timeout=300)
-    collected = int(re.search(r"(\d+)/\d+ tests collected", result.stdout).group(1))
+    config = request.config
+    whole = (not config.getoption("keyword") and not config.getoption("markexpr")
+             and all((config.invocation_params.dir / a).resolve() == REPO / "tests" for a in config.args))
+    if whole:
+        collected = sum(1 for item in request.session.items if item.get_closest_marker("battery"))
+    else:
+        result = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "battery",
+                                 "-p", "no:cacheprovider"], cwd=REPO, capture_output=True, text=True, timeout=300)
+        collected = int(re.search(r"(\d+)/\d+ tests collected", result.stdout).group(1))
     stated = int(re.search(r"The reliability battery is (\d+) test cases", (REPO / "README.md").read_text()).group(1))
     assert collected == stated and collected >= 60

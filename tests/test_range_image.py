@@ -38,6 +38,24 @@ def test_ties_go_to_the_lower_index_and_match_argsort_otherwise():
     assert np.allclose(np.where(proj.valid, proj.range, -1), image)  # same ranges as RangeNet++
 
 
+def test_the_zbuffer_equals_a_sort_by_pixel_range_and_index():
+    # a reference z-buffer: sort the valid points by (pixel, range, index) and keep each pixel's first
+    rng = np.random.default_rng(1)
+    xyz = rng.normal(0, 15, (30000, 3)) * [1, 1, 0.1]
+    xyz = np.vstack([xyz, xyz[:500], xyz[:50] * (1 + 1e-9)])  # exact copies, and copies 1e-9 farther
+    proj = project_points(xyz, LIDAR)
+    ok = proj.row >= 0
+    pix = proj.row[ok].astype(np.int64) * LIDAR.columns + proj.col[ok]
+    idx = np.flatnonzero(ok)
+    order = np.lexsort((idx, proj.depth[ok], pix))
+    keep = np.r_[True, pix[order][1:] != pix[order][:-1]]
+    expected = np.full(LIDAR.shape[0] * LIDAR.columns, -1)
+    expected[pix[order][keep]] = idx[order][keep]
+    assert np.array_equal(proj.index.ravel(), expected)
+    assert np.array_equal(proj.range.ravel()[expected >= 0], proj.depth[expected[expected >= 0]].astype(np.float32))
+    assert proj.winner.sum() == (expected >= 0).sum() and not proj.winner[30000:].any()
+
+
 def test_points_outside_the_vertical_fov_are_flagged_not_clamped():
     xyz = np.array([[10.0, 0.0, 10.0], [10.0, 0.0, -10.0], [10.0, 0.0, 0.0]])  # +45, -45, 0 deg
     proj = project_points(xyz, LIDAR)
