@@ -16,7 +16,7 @@ $(STAMP): envs/setup.sh envs/requirements.txt envs/requirements-dev.txt pyprojec
 	touch $@
 
 run: setup
-	$(BIN)/snakemake --cores $(CORES)
+	$(BIN)/snakemake --cores $(CORES) --logger xdmap
 
 lint: setup
 	$(BIN)/snakemake --lint

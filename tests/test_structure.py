@@ -91,7 +91,7 @@ LAYERS = {
     "drive": 2, "config": 2,
     "workflow": 3,
     "sim": 4, "detect": 5, "poses": 5, "split": 5, "mapping": 6, "render": 7, "figures": 7,
-    "learn": 8, "studies": 9, "browser": 9, "resources": 10,
+    "learn": 8, "studies": 9, "browser": 9, "resources": 10, "progress": 10,
 }
 UPWARD: set[tuple[str, str]] = set()
 """The imports that go up a floor: none today (the last, artifacts -> sim.city, went when the

@@ -366,6 +366,32 @@ def test_rerun_has_nothing_to_do(run):
     assert "Nothing to be done" in result.stdout + result.stderr
 
 
+def test_the_run_prints_a_progress_line_per_stage(ci_run):
+    """The ci run (with ``--logger xdmap``) plans each stage with its jobs from Snakemake's job
+    stats, counts them up in order and ends every stage with a done line; the last says 100%."""
+    from xdmap.progress import StageProgress
+
+    text = ci_run.log.read_text()
+    stages: dict[str, int] = {}
+    for rule, n in planned_jobs(text).items():
+        stage = StageProgress.stage(rule)
+        if stage is not None:
+            stages[stage] = stages.get(stage, 0) + n
+    planned = re.search(r"\] stages: (.*) jobs \((\d+) in all\)", text)
+    assert planned, text[:3000]
+    assert planned.group(1) == ", ".join(f"{s} {n}" for s, n in stages.items())
+    assert int(planned.group(2)) == sum(stages.values())
+    lines = re.findall(r"^\[[\d:]+\] (\w+): (.*) · run (\d+)/(\d+) \((\d+)%\)$", text, re.M)
+    assert {stage for stage, *_ in lines} == set(stages)
+    for stage, n in stages.items():
+        own = [what for s, what, *_ in lines if s == stage]
+        assert own[-1].startswith(f"done, {n} job"), (stage, own)
+        done = [int(w.split("/")[0]) for w in own[:-1]]
+        assert done == sorted(done) and all(d < n for d in done), (stage, own)
+    runs = [int(done) for *_, done, _, _ in lines]
+    assert runs == sorted(runs) and lines[-1][2:] == (str(sum(stages.values())),) * 2 + ("100",)
+
+
 def test_a_config_with_every_key_reordered_reruns_nothing(run, tmp_path):
     def reverse(node):
         if isinstance(node, dict):

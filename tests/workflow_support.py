@@ -77,10 +77,16 @@ class FinishedRun:
     path: Path
     seconds: float
 
+    @property
+    def log(self) -> Path:
+        """Snakemake's output of the run (stdout and stderr), beside its folder."""
+        return self.path.parent / f"{self.path.name}.log"
+
 
 class BackgroundRun:
-    """The ci workflow started now in ``workdir``, its output in ``workdir`` + ``.log`` beside it.
-    Its wall time is taken when it exits, not when a test first waits for it."""
+    """The ci workflow started now in ``workdir``, its output in ``workdir`` + ``.log`` beside it,
+    with the progress line per stage of ``--logger xdmap``. Its wall time is taken when it exits,
+    not when a test first waits for it."""
 
     def __init__(self, workdir: Path):
         self.workdir = workdir
@@ -88,7 +94,7 @@ class BackgroundRun:
         self.started = time.monotonic()
         self.ended: float | None = None
         with open(self.log, "w") as out:
-            self.proc = subprocess.Popen(command(workdir), stdout=out, stderr=subprocess.STDOUT,
+            self.proc = subprocess.Popen(command(workdir, "--logger", "xdmap"), stdout=out, stderr=subprocess.STDOUT,
                                          start_new_session=True)
         self._watcher = threading.Thread(target=self._watch, daemon=True)
         self._watcher.start()
