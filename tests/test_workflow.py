@@ -370,6 +370,7 @@ def test_the_run_prints_a_progress_line_per_stage(ci_run):
     """The ci run (with ``--logger xdmap``) plans each stage with its jobs from Snakemake's job
     stats, counts them up in order and ends every stage with a done line; the last says 100%."""
     from xdmap.progress import StageProgress
+    from xdmap.resources import STAGES
 
     text = ci_run.log.read_text()
     stages: dict[str, int] = {}
@@ -379,8 +380,9 @@ def test_the_run_prints_a_progress_line_per_stage(ci_run):
             stages[stage] = stages.get(stage, 0) + n
     planned = re.search(r"\] stages: (.*) jobs \((\d+) in all\)", text)
     assert planned, text[:3000]
-    assert planned.group(1) == ", ".join(f"{s} {n}" for s, n in stages.items())
-    assert int(planned.group(2)) == sum(stages.values())
+    said = {name: int(n) for name, n in (item.rsplit(" ", 1) for item in planned.group(1).split(", "))}
+    assert said == stages and int(planned.group(2)) == sum(stages.values())
+    assert list(said) == [s for s in [*STAGES, "studies"] if s in stages]  # in pipeline order
     lines = re.findall(r"^\[[\d:]+\] (\w+): (.*) · run (\d+)/(\d+) \((\d+)%\)$", text, re.M)
     assert {stage for stage, *_ in lines} == set(stages)
     for stage, n in stages.items():
