@@ -17,9 +17,9 @@ the system would be nearly parallel, and the solve loses digits in proportion to
 It stops when an update moves less than ``converged_m`` and turns less than ``converged_deg``,
 or after ``max_iterations``; the fitness and RMSE it reports are those of the correspondences
 that gave the last update (after a converged update they would barely change, and finding them
-again would cost a quarter of a registration). A source that depends on the estimate (a scan deskewed with the
-motion it implies) is given as ``resample`` and drawn again after each update, so that
-deskewing and registration converge in one loop.
+again would cost a quarter of a registration). A source that depends on the estimate (a scan
+deskewed with the motion it implies) is given as ``resample`` and drawn again after each
+update, so that deskewing and registration converge in one loop.
 """
 
 from __future__ import annotations

@@ -21,9 +21,10 @@ The local map (:class:`LocalMap`) lives in the odometry frame (the frame of the 
 the voxel sums of the last ``local_map_scans`` scans; the target is the union's voxel means,
 each with a normal from its 20 nearest means, fitted when the voxel appears and refitted every
 ``normal_refit_scans`` scans while scans keep touching it (a voxel left behind keeps its normal:
-on the default drives that fits 0.4 as many normals a frame, 11 % less CPU in all, at a fused
-RPE(10 m) 0.01 cm higher). The pose in the odometry frame is re-orthonormalised every step:
-a chained product drifts off SO(3) in the last bits, and the ICP would slide on that drift.
+on the bench drive that fits 0.56 as many normals a frame, 4.8k, and on the default drives it
+takes 11 % less CPU at a fused RPE(10 m) 0.01 cm higher). The pose in the odometry frame is
+re-orthonormalised every step: a chained product drifts off SO(3) in the last bits, and the
+ICP would slide on that drift.
 A pair whose scans are too sparse, or whose ICP fit is poor, falls back to the wheel motion
 and is logged and counted; the fusion then gives it the wheel odometry's weight.
 """
