@@ -93,6 +93,15 @@ def downsample(xyz: np.ndarray, t: np.ndarray, voxel_m: float, sweep_period_s: f
     return means[:, :3], means[:, 3]
 
 
+def _lookup(sorted_keys: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where each key [N] would sit in ``sorted_keys`` [M] (sorted, unique) and whether it is
+    there: (positions [N] int64, found [N] bool)."""
+    pos = np.searchsorted(sorted_keys, keys)
+    found = pos < len(sorted_keys)
+    found[found] = sorted_keys[pos[found]] == keys[found]
+    return pos, found
+
+
 class LocalMap:
     """The last ``scans`` scans as voxel sums in the odometry frame; :meth:`target` is the
     union's voxel means [M,3] (m) with their normals, each normal fitted to its 20 nearest
@@ -123,14 +132,11 @@ class LocalMap:
                                        np.concatenate([s for _, s in self.parts]))
         means = clouds.means_of(sums[:, :4])  # point-weighted over the scans
         # the normals of the last target, by voxel key; a new voxel has none yet
-        pos = np.searchsorted(self.normal_keys, keys)
-        known = pos < len(self.normal_keys)
-        known[known] = self.normal_keys[pos[known]] == keys[known]
+        pos, known = _lookup(self.normal_keys, keys)
         normals, due = np.zeros((len(keys), 3)), np.zeros(len(keys), np.int64)
         normals[known], due[known] = self.normal_values[pos[known]], self.normal_due[pos[known]]
         # a voxel the newest scan did not touch keeps its normal until a scan touches it again
-        newest = self.parts[-1][0]
-        touched = newest[np.minimum(np.searchsorted(newest, keys), len(newest) - 1)] == keys
+        _, touched = _lookup(self.parts[-1][0], keys)
         fit = np.flatnonzero(~known | ((due <= self.added) & touched))
         tree = cKDTree(means, balanced_tree=False, compact_nodes=False)  # twice as fast to build, as fast to query
         normals[fit], spread = clouds.normals(means, NORMAL_NEIGHBOURS, self.normal_radius_m, at=fit, tree=tree,
