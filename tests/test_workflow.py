@@ -370,7 +370,7 @@ def test_the_run_prints_a_progress_line_per_stage(ci_run):
     """The ci run (with ``--logger xdmap``) plans each stage with its jobs from Snakemake's job
     stats, counts them up in order and ends every stage with a done line; the last says 100%."""
     from xdmap.progress import StageProgress
-    from xdmap.resources import STAGES
+    from xdmap.resources import STAGE_ORDER
 
     text = ci_run.log.read_text()
     stages: dict[str, int] = {}
@@ -382,7 +382,7 @@ def test_the_run_prints_a_progress_line_per_stage(ci_run):
     assert planned, text[:3000]
     said = {name: int(n) for name, n in (item.rsplit(" ", 1) for item in planned.group(1).split(", "))}
     assert said == stages and int(planned.group(2)) == sum(stages.values())
-    assert list(said) == [s for s in [*STAGES, "studies"] if s in stages]  # in pipeline order
+    assert list(said) == [s for s in STAGE_ORDER if s in stages]  # in pipeline order
     lines = re.findall(r"^\[[\d:]+\] (\w+): (.*) · run (\d+)/(\d+) \((\d+)%\)$", text, re.M)
     assert {stage for stage, *_ in lines} == set(stages)
     for stage, n in stages.items():

@@ -6,7 +6,7 @@ Snakemake's "N of M steps done" counts every job alike; a run of the default con
 first quarter hour simulating and its last hour training, so the line says which stage is at
 work and how far it is: at each stage's first finished job, at each further tenth of its
 jobs, and when it is done, with the minutes since its first job started. Stages are those of
-:data:`xdmap.resources.STAGES`; a rule of no stage counts as ``studies``; the target-only rule
+:func:`xdmap.resources.stage_of` (a rule of no stage counts as ``studies``); the target-only rule
 ``all`` counts in none.
 """
 
@@ -15,10 +15,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from xdmap.resources import STAGE_OF, STAGES
+from xdmap.resources import STAGE_ORDER, stage_of
 
 TARGET_RULES = ("all",)
-OTHER = "studies"
 
 
 class StageProgress:
@@ -35,7 +34,7 @@ class StageProgress:
 
     @staticmethod
     def stage(rule: str) -> str | None:
-        return None if rule in TARGET_RULES else STAGE_OF.get(rule, OTHER)
+        return None if rule in TARGET_RULES else stage_of(rule)
 
     def plan(self, stats: dict[str, int]) -> None:
         """The run's jobs per rule (Snakemake's job stats, 'total' among them). The same plan
@@ -45,7 +44,7 @@ class StageProgress:
             stage = self.stage(rule) if rule != "total" else None
             if stage is not None:
                 total[stage] = total.get(stage, 0) + int(n)
-        total = {s: total[s] for s in [*STAGES, OTHER] if s in total}
+        total = {s: total[s] for s in STAGE_ORDER if s in total}
         if total == self.total and not any(self.done.values()):
             return
         self.total, self.done, self.started = total, dict.fromkeys(total, 0), {}

@@ -274,6 +274,14 @@ STAGES = {
 """The stages of a run in pipeline order, each with its rules (every rule of :data:`SIZES`); the
 studies' rules count as one stage of their own."""
 STAGE_OF = {rule: stage for stage, rules in STAGES.items() for rule in rules}
+OTHER_STAGE = "studies"
+STAGE_ORDER = (*STAGES, OTHER_STAGE)
+"""Every stage a job can count in, in pipeline order: :data:`STAGES`, then the studies'."""
+
+
+def stage_of(rule: str) -> str:
+    """The stage a rule's jobs count in: its own, or the studies' for a rule of no stage."""
+    return STAGE_OF.get(rule, OTHER_STAGE)
 
 
 def summary(results: str | Path) -> pd.DataFrame:
@@ -293,12 +301,12 @@ def summary(results: str | Path) -> pd.DataFrame:
                              f"max_rss, found {list(bench.columns)}")
         end = path.stat().st_mtime
         last = bench.iloc[-1]
-        rows.append({"stage": STAGE_OF.get(rule, "studies"), "s": float(last["s"]), "cpu": float(last["cpu_time"]),
+        rows.append({"stage": stage_of(rule), "s": float(last["s"]), "cpu": float(last["cpu_time"]),
                      "rss": float(last["max_rss"]), "start": end - float(last["s"]), "end": end})
     if not rows:
         raise ValueError(f"{results}: no benchmark file under benchmarks/ (expected a run's results folder)")
     jobs = pd.DataFrame(rows)
-    order = [s for s in [*STAGES, "studies"] if s in set(jobs["stage"])]
+    order = [s for s in STAGE_ORDER if s in set(jobs["stage"])]
 
     def line(name: str, part: pd.DataFrame) -> dict:
         return {"stage": name, "jobs": len(part), "cpu_min": part["cpu"].sum() / 60.0,
